@@ -90,6 +90,11 @@ pub struct PointImpulse {
     pub normal: f32,
     /// Friction impulse of the last step, world vector (N s).
     pub friction: Vec3,
+    /// Static-friction anchor: where the point stuck, on A and on B, each relative to its
+    /// body's centre of mass in body axes (m). While the point sticks, friction pulls the two
+    /// anchors back together, so that a resting foot does not creep; it is reset where the
+    /// point slides or lifts off. `None` before the first step that carried load.
+    pub anchor: Option<(Vec3, Vec3)>,
 }
 
 /// A persistent contact manifold between two colliders.
@@ -348,6 +353,22 @@ impl PhysicsContext {
         self.step_count += 1;
         stats.timings.finish = lap();
         Ok(stats)
+    }
+
+    /// Runs collision detection alone (validate, gather, broadphase, narrowphase) and
+    /// refreshes [`contacts`](Self::contacts) without moving anything: for a controller that
+    /// must see what touches what before the first step (a character spawned standing).
+    /// Points matched to the cache keep their impulses; new points have none. Nothing moves and the
+    /// step count is unchanged (a sleeping body that carries a force wakes, as in a step).
+    ///
+    /// Returns an error, and changes nothing, when the world is invalid.
+    pub fn detect_contacts(&mut self, world: &mut hecs::World) -> Result<(), PhysicsError> {
+        validate::validate_world(world, 1.0)?;
+        self.gather(world, 0.0);
+        self.find_candidate_pairs(world);
+        self.matched_points = 0;
+        self.update_contacts();
+        Ok(())
     }
 
     fn gather(&mut self, world: &mut hecs::World, dt: f32) {
@@ -646,6 +667,10 @@ impl PhysicsContext {
             h,
             inv_h: 1.0 / h,
             two_pass_drives: self.settings.relax_iterations > 0,
+            max_drive_omega: std::f32::consts::TAU
+                * self
+                    .settings
+                    .effective_joint_hertz(h * self.settings.substeps.max(1) as f32),
         }
     }
 
@@ -691,6 +716,7 @@ impl PhysicsContext {
                     separation: p.separation,
                     normal_impulse: imp.normal,
                     friction_impulse: imp.friction,
+                    anchor: c.impulses[k].anchor,
                 });
             }
             let against_static =
@@ -758,7 +784,11 @@ impl PhysicsContext {
                 let (normal, friction) = (c.points[k].normal_impulse, c.friction_impulse(k));
                 // A blown-up step must not warm-start the next one with its infinities.
                 contact.impulses[k] = if normal.is_finite() && friction.is_finite() {
-                    PointImpulse { normal, friction }
+                    PointImpulse {
+                        normal,
+                        friction,
+                        anchor: c.next_anchor(k),
+                    }
                 } else {
                     PointImpulse::default()
                 };

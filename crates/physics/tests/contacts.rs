@@ -5,7 +5,9 @@ use common::*;
 
 use marionette_physics::glam::Vec3;
 use marionette_physics::scenes;
-use marionette_physics::{Collider, PhysicsContext, Pose, RigidBody, Settings, Shape, Velocity};
+use marionette_physics::{
+    Collider, Joint, PhysicsContext, Pose, RigidBody, Settings, Shape, Velocity,
+};
 
 /// Ten 1 m boxes stand for 10 s: the top drifts under 1 cm sideways, and the bottom box
 /// rests within slop + 2 mm of the floor.
@@ -344,4 +346,137 @@ fn force_wakes_a_sleeper() {
     scene.step(1.0 / 60.0).unwrap();
     assert!(!scene.world.get::<&RigidBody>(b).unwrap().sleep.sleeping);
     assert!(velocity(&scene.world, b).linear.y > 0.1, "the force acted");
+}
+
+/// Static friction has a position level: a 1 kg "foot" box under a 69 kg block (fixed joint)
+/// on a 15 degree slope with friction 0.8 (tan 15 deg = 0.27, far inside the cone) must not
+/// creep. Velocity-level friction alone lets it slide 14 cm in 10 s at 4 substeps (measured
+/// before the anchors); the anchors hold it to the spring's settling offset of a few
+/// millimetres.
+#[test]
+fn loaded_light_box_does_not_creep_down_a_slope() {
+    let mut world = hecs::World::new();
+    let rot = marionette_physics::glam::Quat::from_rotation_z(15f32.to_radians());
+    world.spawn((
+        RigidBody::fixed(),
+        Pose::new(Vec3::ZERO, rot),
+        Velocity::default(),
+        Collider::new(Shape::cuboid(Vec3::new(5.0, 0.5, 5.0))).with_friction(0.8),
+    ));
+    let foot_shape = Shape::cuboid(Vec3::new(0.1, 0.025, 0.05));
+    let foot = dynamic_body(
+        &mut world,
+        &foot_shape,
+        1.0,
+        Pose::new(rot * Vec3::new(0.0, 0.525, 0.0), rot),
+    );
+    world
+        .insert_one(foot, Collider::new(foot_shape).with_friction(0.8))
+        .unwrap();
+    let block = dynamic_body(
+        &mut world,
+        &Shape::cuboid(Vec3::splat(0.1)),
+        69.0,
+        Pose::new(rot * Vec3::new(0.0, 0.66, 0.0), rot),
+    );
+    world.spawn((Joint::fixed(
+        foot,
+        block,
+        Pose::from_translation(Vec3::new(0.0, 0.025, 0.0)),
+        Pose::from_translation(Vec3::new(0.0, -0.11, 0.0)),
+    ),));
+    let mut ctx = PhysicsContext::new(no_sleep());
+    run(&mut ctx, &mut world, 60);
+    let start = pose(&world, foot).position;
+    run(&mut ctx, &mut world, 600);
+    let crept = (pose(&world, foot).position - start).length();
+    assert!(crept < 0.005, "the loaded box crept {crept} m in 10 s");
+}
+
+/// Each foot contact point carries a static-friction anchor while it carries load.
+#[test]
+fn resting_contacts_carry_friction_anchors() {
+    let mut world = hecs::World::new();
+    world.spawn((
+        RigidBody::fixed(),
+        Pose::IDENTITY,
+        Velocity::default(),
+        Collider::new(Shape::plane(Vec3::Y)),
+    ));
+    let b = dynamic_collider(
+        &mut world,
+        Shape::cuboid(Vec3::splat(0.1)),
+        1.0,
+        Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
+    );
+    let mut ctx = PhysicsContext::new(no_sleep());
+    run(&mut ctx, &mut world, 30);
+    let contact = ctx
+        .contacts()
+        .iter()
+        .find(|c| c.entity_a == b || c.entity_b == b)
+        .expect("the box touches the plane");
+    assert_eq!(contact.manifold.count, 4);
+    for k in 0..4 {
+        assert!(contact.impulses[k].normal > 0.0);
+        assert!(
+            contact.impulses[k].anchor.is_some(),
+            "point {k} has no anchor"
+        );
+    }
+}
+
+/// A rounded hull resting on its sole keeps its manifold on the sole: the reduction prefers
+/// points within 5 mm of the deepest over a tip 15 mm up that spans more area.
+#[test]
+fn manifold_prefers_touching_points_over_speculative_tips() {
+    // A sole of four corners at y = 0 (0.2 x 0.1 m) and a raised tip far ahead at y = 0.015.
+    let points = [
+        Vec3::new(-0.05, 0.0, 0.0),
+        Vec3::new(0.05, 0.0, 0.0),
+        Vec3::new(-0.05, 0.0, 0.15),
+        Vec3::new(0.05, 0.0, 0.15),
+        Vec3::new(0.0, 0.015, 0.25),
+        Vec3::new(-0.05, 0.06, 0.0),
+        Vec3::new(0.05, 0.06, 0.0),
+        Vec3::new(0.0, 0.06, 0.2),
+    ];
+    let hull = marionette_physics::ConvexHull::from_points(&points).unwrap();
+    let shape = Shape::ConvexHull(std::sync::Arc::new(hull));
+    let mut out = Vec::new();
+    marionette_physics::narrowphase::collide(
+        &shape,
+        &Pose::from_translation(Vec3::new(0.0, 0.0005, 0.0)),
+        &Shape::plane(Vec3::Y),
+        &Pose::IDENTITY,
+        0.02,
+        &mut out,
+    );
+    let m = out.first().expect("the hull touches the plane");
+    assert_eq!(m.count, 4);
+    for p in m.points() {
+        assert!(p.separation < 0.005, "a speculative point was kept: {p:?}");
+    }
+}
+
+/// `detect_contacts` finds what touches without moving anything.
+#[test]
+fn detect_contacts_moves_nothing() {
+    let mut world = hecs::World::new();
+    world.spawn((
+        RigidBody::fixed(),
+        Pose::IDENTITY,
+        Velocity::default(),
+        Collider::new(Shape::plane(Vec3::Y)),
+    ));
+    let start = Pose::from_translation(Vec3::new(0.0, 0.1, 0.0));
+    let b = dynamic_collider(&mut world, Shape::cuboid(Vec3::splat(0.1)), 1.0, start);
+    let mut ctx = PhysicsContext::new(no_sleep());
+    assert!(ctx.contacts().is_empty());
+    ctx.detect_contacts(&mut world).unwrap();
+    assert_eq!(ctx.contacts().len(), 1);
+    assert_eq!(ctx.contacts()[0].manifold.count, 4);
+    assert_eq!(pose(&world, b), start);
+    assert_eq!(velocity(&world, b), Velocity::default());
+    assert_eq!(ctx.step_count(), 0);
 }

@@ -507,3 +507,63 @@ fn drive_respects_its_force_cap() {
         "velocity after 1 s {a} m/s, expected {expected} m/s"
     );
 }
+
+/// Drives far stiffer than the substep can resolve are capped like locked rows, so a chain of
+/// light and heavy links driven at 5000 N m/rad stays together instead of flying apart
+/// (measured before the cap: this chain opened 4.4 m, the rigged humanoid so driven blew up
+/// within a second).
+#[test]
+fn very_stiff_drives_on_a_mixed_chain_stay_bounded() {
+    use marionette_physics::{OrientationDrive, Spring};
+    let mut world = hecs::World::new();
+    let anchor = static_body(&mut world, Vec3::new(0.0, 3.0, 0.0));
+    let mut prev = anchor;
+    let mut joints = Vec::new();
+    for i in 0..8 {
+        // Alternate 10 kg and 0.1 kg links, 0.2 m long, hanging down.
+        let mass = if i % 2 == 0 { 10.0 } else { 0.1 };
+        let y = 3.0 - 0.2 * (i as f32 + 0.5);
+        let shape = Shape::capsule(0.08, 0.02);
+        let b = dynamic_body(
+            &mut world,
+            &shape,
+            mass,
+            Pose::from_translation(Vec3::new(0.0, y, 0.0)),
+        );
+        let joint = Joint::spherical(
+            prev,
+            b,
+            Pose::from_translation(if i == 0 {
+                Vec3::ZERO
+            } else {
+                Vec3::new(0.0, -0.1, 0.0)
+            }),
+            Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
+        )
+        .with_orientation_drive(OrientationDrive {
+            target: marionette_physics::glam::Quat::from_rotation_z(0.3),
+            target_angular_velocity: Vec3::ZERO,
+            spring: Spring::Stiffness {
+                stiffness: 5000.0,
+                damping: 50.0,
+            },
+            max_torque: f32::INFINITY,
+        });
+        joints.push(world.spawn((joint,)));
+        prev = b;
+    }
+    let mut ctx = PhysicsContext::new(no_sleep());
+    run(&mut ctx, &mut world, 300);
+    for &j in &joints {
+        let g = gap(&world, j);
+        // The 1:100 chain's own bound (the light links' soft rows sag under the heavy ones);
+        // uncapped, the same chain opens 4.4 m.
+        assert!(g < 0.05, "a joint opened {g} m");
+    }
+    for v in world.query_mut::<&marionette_physics::Velocity>() {
+        assert!(
+            v.linear.length() < 1.0 && v.angular.length() < 5.0,
+            "still moving: {v:?}"
+        );
+    }
+}

@@ -86,6 +86,12 @@ pub struct BoneProperties {
     pub restitution: Option<f32>,
     /// Whether the body collides (connectors default to false, hulls to true).
     pub collides: Option<bool>,
+    /// Factor on the body's moments of inertia (not its mass), applied after the inertia
+    /// floor: solver conditioning for a light body that carries a heavy one. The soft rows
+    /// of a sequential-impulse solver are as stiff as the lighter body's effective mass
+    /// allows, so a foot under the whole body sinks, rocks and creeps; 4 on the shipped
+    /// humanoid's feet stops the creep of a quiet stance (see its properties file).
+    pub inertia_scale: Option<f32>,
 }
 
 /// Options of the mass-ratio conditioning step (see [`condition_mass_ratios`]).
@@ -390,6 +396,18 @@ pub fn build_ragdoll(
     exclude_overlapping(&mut settings, &mut excluded);
     settings.excluded_pairs = excluded.into_iter().collect();
     floor_inertia_by_lever(&mut settings);
+    for (b, part) in settings.parts.iter_mut().enumerate() {
+        let own = &bones[part.bone].name;
+        let _ = b;
+        if let Some(scale) = properties_for(options, &part.name, own).inertia_scale
+            && scale != 1.0
+        {
+            part.inertia *= scale;
+            part.repairs.push(format!(
+                "moments of inertia scaled by {scale} (solver conditioning, from the properties)"
+            ));
+        }
+    }
 
     if let Some(ratio) = options.mass_ratio {
         condition_mass_ratios(&mut settings, ratio.max_ratio)?;

@@ -39,13 +39,36 @@ pub fn humanoid_properties_path() -> PathBuf {
 
 /// The shipped humanoid's body properties: the defaults (density 1000 kg/m^3, friction 0.8,
 /// no restitution) scaled to a 70 kg adult.
+///
+/// The feet's moments of inertia are scaled by [`FOOT_INERTIA_SCALE`]: solver conditioning,
+/// since a foot of 1.1 kg carries the body through contact and joint rows whose stiffness
+/// follows its own inertia. Measured with the balance controller on 8 substeps: the feet of a
+/// quiet stance crept 5 mm/s and twisted 2 degrees in 20 s as built, 1 mm/s with a factor 4.
 pub fn humanoid_properties() -> PropertiesFile {
     let mut p = PropertiesFile::default();
+    p.header.push(
+        "The shipped humanoid: an adult of 1.75 m scaled to 70 kg. The feet's moments".to_owned(),
+    );
+    p.header.push(
+        "of inertia are raised 4x (solver conditioning: a light body carrying the whole".to_owned(),
+    );
     p.header
-        .push("The shipped humanoid: an adult of 1.75 m scaled to 70 kg.".to_owned());
+        .push("body sinks, rocks and creeps in a sequential-impulse solver).".to_owned());
     p.target_mass_kg = Some(HUMANOID_MASS_KG);
+    for foot in ["foot_l", "foot_r"] {
+        let overrides = crate::build::BoneProperties {
+            inertia_scale: Some(FOOT_INERTIA_SCALE),
+            ..Default::default()
+        };
+        p.set(foot, overrides)
+            .expect("a positive inertia scale is a valid override");
+    }
     p
 }
+
+/// The factor on the shipped humanoid's feet's moments of inertia (see
+/// [`humanoid_properties`]).
+pub const FOOT_INERTIA_SCALE: f32 = 4.0;
 
 /// Loads the shipped humanoid and builds its ragdoll with its properties and limits files.
 ///

@@ -1157,6 +1157,8 @@ pub struct BodyProperties {
     pub restitution: f32,
     /// Whether the body collides; true by default.
     pub collides: bool,
+    /// Factor on the moments of inertia (solver conditioning); 1 by default.
+    pub inertia_scale: f32,
 }
 
 impl Default for BodyProperties {
@@ -1166,6 +1168,7 @@ impl Default for BodyProperties {
             friction: 0.8,
             restitution: 0.0,
             collides: true,
+            inertia_scale: 1.0,
         }
     }
 }
@@ -1174,7 +1177,13 @@ impl Default for BodyProperties {
 pub const DEFAULT_MIN_THICKNESS_M: f32 = 0.01;
 
 /// Fields of a `[bones.<bone>]` table.
-const BONE_FIELDS: [&str; 4] = ["density_kg_m3", "friction", "restitution", "collides"];
+const BONE_FIELDS: [&str; 5] = [
+    "density_kg_m3",
+    "friction",
+    "restitution",
+    "collides",
+    "inertia_scale",
+];
 /// Fields of the `[defaults]` table.
 const DEFAULT_FIELDS: [&str; 3] = ["density_kg_m3", "friction", "restitution"];
 
@@ -1236,10 +1245,11 @@ impl Default for PropertiesFile {
             header: vec![
                 "Marionette body properties: per bone density_kg_m3, friction, restitution,"
                     .to_owned(),
-                "collides ([bones.<bone>] tables); [defaults] for the others; target_mass_kg"
+                "collides, inertia_scale ([bones.<bone>] tables); [defaults] for the others;"
                     .to_owned(),
-                "(optional) scales the total mass; min_thickness_m is the thinnest hull (m)."
+                "target_mass_kg (optional) scales the total mass; min_thickness_m is the thinnest"
                     .to_owned(),
+                "hull (m).".to_owned(),
             ],
             target_mass_kg: None,
             min_thickness_m: DEFAULT_MIN_THICKNESS_M,
@@ -1277,7 +1287,7 @@ fn unit_interval(v: f64) -> Result<(), String> {
 /// The check of each numeric property field.
 fn property_check(field: &str) -> fn(f64) -> Result<(), String> {
     match field {
-        "density_kg_m3" | "target_mass_kg" => positive,
+        "density_kg_m3" | "target_mass_kg" | "inertia_scale" => positive,
         "restitution" => unit_interval,
         _ => non_negative,
     }
@@ -1310,6 +1320,7 @@ fn check_overrides(name: &str, o: &BoneOverrides) -> Result<(), String> {
         ("density_kg_m3", o.density),
         ("friction", o.friction),
         ("restitution", o.restitution),
+        ("inertia_scale", o.inertia_scale),
     ];
     for (field, v) in checks {
         if let Some(v) = v {
@@ -1384,6 +1395,7 @@ impl PropertiesFile {
                     "density_kg_m3" => o.density = Some(x()?),
                     "friction" => o.friction = Some(x()?),
                     "restitution" => o.restitution = Some(x()?),
+                    "inertia_scale" => o.inertia_scale = Some(x()?),
                     "collides" => match v.get_ref() {
                         toml::Value::Boolean(b) => o.collides = Some(*b),
                         other => {
@@ -1453,6 +1465,9 @@ impl PropertiesFile {
             if let Some(v) = o.collides {
                 let _ = writeln!(out, "collides = {v}");
             }
+            if let Some(v) = o.inertia_scale {
+                let _ = writeln!(out, "inertia_scale = {}", toml_f32(v));
+            }
         }
         out
     }
@@ -1480,6 +1495,7 @@ impl PropertiesFile {
             friction: o.friction.unwrap_or(d.friction),
             restitution: o.restitution.unwrap_or(d.restitution),
             collides: o.collides.unwrap_or(d.collides),
+            inertia_scale: o.inertia_scale.unwrap_or(d.inertia_scale),
         }
     }
 
@@ -1892,7 +1908,8 @@ mod tests {
                 density_kg_m3: 1100.0,
                 friction: 0.5,
                 restitution: 0.0,
-                collides: false
+                collides: false,
+                inertia_scale: 1.0,
             }
         );
         assert_eq!(file.get("foot_r").restitution, 0.1);

@@ -26,9 +26,24 @@ fn shared(rel: &str) -> Option<PathBuf> {
 }
 
 /// Drops the ragdoll from 0.5 m above the floor (its lowest point) and steps 5 s: every body
-/// ends slower than 0.1 m/s and none has moved more than 2 m from where it started.
+/// ends slower than 0.1 m/s and none has moved farther than toppling allows. A body at
+/// height y that falls and topples about the model's feet travels at most the chord
+/// `sqrt(2) (y + 0.5 m)`; a 0.3 m allowance covers the slide and roll after landing. So the
+/// bound is `sqrt(2) (height + 0.5) + 0.3` m, the model's height measured from its hulls.
 fn settles(settings: &RagdollSettings, name: &str) {
-    settles_within(settings, name, 2.0);
+    let (mut low, mut high) = (f32::INFINITY, f32::NEG_INFINITY);
+    for p in &settings.parts {
+        if let marionette_rig::PartShape::Hull { points } = &p.shape {
+            let frame = p.body_frame.to_pose();
+            for &q in points {
+                let y = frame.transform_point(q).y;
+                low = low.min(y);
+                high = high.max(y);
+            }
+        }
+    }
+    let height = high - low;
+    settles_within(settings, name, 2f32.sqrt() * (height + 0.5) + 0.3);
 }
 
 /// [`settles`] with another bound on how far a body may move (m).

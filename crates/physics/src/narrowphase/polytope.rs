@@ -728,9 +728,16 @@ fn clip_contact(job: &ClipJob, out: &mut ContactManifold) -> bool {
     true
 }
 
+/// Points this close to the deepest one (m) are touching rather than speculative: the
+/// reduction prefers them, so that a rounded hull (a foot) keeps the points it stands on
+/// rather than a toe tip 2 cm up that merely spans more area.
+const TOUCH_BAND: f32 = 0.005;
+
 /// Reduces candidates `0..count` (`candidate(i)` gives a point and its separation, `None` for
 /// rejected ones) to at most four: the deepest, the farthest from it, then the two that add the
 /// most area to the polygon. Distances and areas are measured in the plane normal to `normal`.
+/// Each pick is made among the touching points (within [`TOUCH_BAND`] of the deepest) first,
+/// and among all candidates only when no touching point qualifies.
 /// Returns the chosen indices and how many there are.
 fn select_points(
     count: usize,
@@ -746,21 +753,28 @@ fn select_points(
             deepest = Some((i, p, s));
         }
     }
-    let Some((i0, p0, _)) = deepest else {
+    let Some((i0, p0, s0)) = deepest else {
         return (chosen, 0);
     };
     chosen[0] = i0;
+    let touching = |i: usize| candidate(i).filter(|&(_, s)| s <= s0 + TOUCH_BAND);
+    let tiers: [&dyn Fn(usize) -> Option<(Vec3, f32)>; 2] = [&touching, &candidate];
 
     let mut farthest: Option<(usize, Vec3)> = None;
-    let mut best_dist = DUPLICATE_DIST_SQ;
-    for i in 0..count {
-        if let Some((p, _)) = candidate(i) {
-            let d = p - p0;
-            let dist = (d - normal * d.dot(normal)).length_squared();
-            if dist > best_dist {
-                best_dist = dist;
-                farthest = Some((i, p));
+    for tier in tiers {
+        let mut best_dist = DUPLICATE_DIST_SQ;
+        for i in 0..count {
+            if let Some((p, _)) = tier(i) {
+                let d = p - p0;
+                let dist = (d - normal * d.dot(normal)).length_squared();
+                if dist > best_dist {
+                    best_dist = dist;
+                    farthest = Some((i, p));
+                }
             }
+        }
+        if farthest.is_some() {
+            break;
         }
     }
     let Some((i1, p1)) = farthest else {
@@ -771,14 +785,19 @@ fn select_points(
     // Twice the signed area of triangle (u, v, p) seen along the normal.
     let area = |u: Vec3, v: Vec3, p: Vec3| (v - u).cross(p - u).dot(normal);
     let mut third: Option<(usize, Vec3, f32)> = None;
-    let mut best_area = AREA_TOLERANCE;
-    for i in 0..count {
-        if let Some((p, _)) = candidate(i) {
-            let a = area(p0, p1, p);
-            if a.abs() > best_area {
-                best_area = a.abs();
-                third = Some((i, p, a));
+    for tier in tiers {
+        let mut best_area = AREA_TOLERANCE;
+        for i in 0..count {
+            if let Some((p, _)) = tier(i) {
+                let a = area(p0, p1, p);
+                if a.abs() > best_area {
+                    best_area = a.abs();
+                    third = Some((i, p, a));
+                }
             }
+        }
+        if third.is_some() {
+            break;
         }
     }
     let Some((i2, p2, a2)) = third else {
@@ -789,14 +808,19 @@ fn select_points(
     // Counter-clockwise triangle; the fourth point is the one farthest outside any of its edges.
     let (u, v, w) = if a2 > 0.0 { (p0, p1, p2) } else { (p0, p2, p1) };
     let mut fourth = None;
-    let mut best_outside = AREA_TOLERANCE;
-    for i in 0..count {
-        if let Some((p, _)) = candidate(i) {
-            let outside = (-area(u, v, p)).max(-area(v, w, p)).max(-area(w, u, p));
-            if outside > best_outside {
-                best_outside = outside;
-                fourth = Some(i);
+    for tier in tiers {
+        let mut best_outside = AREA_TOLERANCE;
+        for i in 0..count {
+            if let Some((p, _)) = tier(i) {
+                let outside = (-area(u, v, p)).max(-area(v, w, p)).max(-area(w, u, p));
+                if outside > best_outside {
+                    best_outside = outside;
+                    fourth = Some(i);
+                }
             }
+        }
+        if fourth.is_some() {
+            break;
         }
     }
     match fourth {

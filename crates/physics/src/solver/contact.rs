@@ -14,12 +14,26 @@
 //! the bias only stops the bodies from closing more than the gap in one substep. Friction uses
 //! two tangent rows bounded together by the Coulomb disc `|lambda_t| <= mu lambda_n`.
 //! Friction is solved before non-penetration because the last rows solved count most.
+//!
+//! Static friction has a position level too: each point keeps an anchor on both bodies
+//! where it started to stick, and while it sticks the biased friction rows pull the anchors
+//! back together (soft, like the normal row). Without it, a foot under an oscillating load
+//! creeps a few millimetres per second, because velocity-level friction never undoes a slip
+//! that one Gauss-Seidel pass failed to stop. An anchor more than [`MAX_ANCHOR_DRIFT`] off,
+//! or a point that slides (its friction at the Coulomb limit) or lifts off, is re-anchored
+//! where it is.
 
 use glam::Vec3;
 
 use super::body::SolverBody;
 use super::softness::Softness;
 use crate::math::orthonormal_basis;
+
+/// An anchor farther than this from its point (m, tangential) is dropped and set anew.
+pub const MAX_ANCHOR_DRIFT: f32 = 0.01;
+
+/// A point slides when its friction impulse reaches this fraction of the Coulomb limit.
+const SLIDING_FRACTION: f32 = 0.98;
 
 /// One point of a contact constraint.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -46,6 +60,11 @@ pub struct ContactConstraintPoint {
     pub max_normal_impulse: f32,
     /// Normal relative velocity at the start of the step (m/s), for restitution.
     pub relative_velocity: f32,
+    /// Static-friction anchors on A and B (relative to each COM, body axes, m).
+    pub friction_anchor: (Vec3, Vec3),
+    /// Tangential anchor offset at the start of the step minus the lever arms' (m), per
+    /// tangent: the friction rows' position error is this plus the tangential relative motion.
+    pub base_drift: [f32; 2],
 }
 
 /// A contact manifold prepared for the solver.
@@ -89,6 +108,9 @@ pub struct ContactInput {
     pub normal_impulse: f32,
     /// Warm-start friction impulse as a world vector (N s).
     pub friction_impulse: Vec3,
+    /// The point's static-friction anchors from the last step, if any (see
+    /// [`PointImpulse::anchor`](crate::PointImpulse::anchor)).
+    pub anchor: Option<(Vec3, Vec3)>,
 }
 
 /// Shared step constants of the contact rows.
@@ -154,11 +176,26 @@ impl ContactConstraint {
                     + rnb.dot(b.inv_inertia * rnb);
                 if k > 0.0 { 1.0 / k } else { 0.0 }
             };
+            let (body_ra, body_rb) = (qa_inv * ra, qb_inv * rb);
+            // The anchors' tangential offset now; a fresh or far anchor starts at the point.
+            let mut friction_anchor = (body_ra, body_rb);
+            let mut drift = Vec3::ZERO;
+            if let Some((anchor_a, anchor_b)) = input.anchor {
+                let d = (com_b + b.rotation * anchor_b) - (com_a + a.rotation * anchor_a);
+                let d = d - normal * d.dot(normal);
+                if d.is_finite() && d.length_squared() <= MAX_ANCHOR_DRIFT * MAX_ANCHOR_DRIFT {
+                    friction_anchor = (anchor_a, anchor_b);
+                    drift = d;
+                }
+            }
+            let lever = rb - ra;
             *p = ContactConstraintPoint {
                 anchor_a: ra,
                 anchor_b: rb,
-                body_anchor_a: qa_inv * ra,
-                body_anchor_b: qb_inv * rb,
+                body_anchor_a: body_ra,
+                body_anchor_b: body_rb,
+                friction_anchor,
+                base_drift: [(drift - lever).dot(t1), (drift - lever).dot(t2)],
                 base_separation: input.separation - normal.dot(rb - ra),
                 normal_mass: row_mass(normal),
                 tangent_mass: [row_mass(t1), row_mass(t2)],
@@ -213,13 +250,35 @@ impl ContactConstraint {
         }
 
         // Friction first: non-penetration, solved last, has the final word.
+        let (t1, t2) = (self.tangents[0], self.tangents[1]);
         for p in &mut self.points[..count] {
             let dv = b.point_velocity(p.anchor_b) - a.point_velocity(p.anchor_a);
             let limit = self.friction * p.normal_impulse;
             let old = p.tangent_impulse;
+            // Biased: pull the static-friction anchors together, softly; relaxed: rigid.
+            let (bias, mass_scale, impulse_scale) = if use_bias && p.normal_impulse > 0.0 {
+                let ra = a.rotation * p.body_anchor_a;
+                let rb = b.rotation * p.body_anchor_b;
+                let d = (b.delta_position - a.delta_position) + (rb - ra);
+                let rate = self.softness.bias_rate;
+                (
+                    [
+                        rate * (d.dot(t1) + p.base_drift[0]),
+                        rate * (d.dot(t2) + p.base_drift[1]),
+                    ],
+                    self.softness.mass_scale,
+                    self.softness.impulse_scale,
+                )
+            } else {
+                ([0.0; 2], 1.0, 0.0)
+            };
             let mut new = [
-                old[0] - p.tangent_mass[0] * dv.dot(self.tangents[0]),
-                old[1] - p.tangent_mass[1] * dv.dot(self.tangents[1]),
+                old[0]
+                    - p.tangent_mass[0] * mass_scale * (dv.dot(t1) + bias[0])
+                    - impulse_scale * old[0],
+                old[1]
+                    - p.tangent_mass[1] * mass_scale * (dv.dot(t2) + bias[1])
+                    - impulse_scale * old[1],
             ];
             let len2 = new[0] * new[0] + new[1] * new[1];
             if len2 > limit * limit {
@@ -294,6 +353,24 @@ impl ContactConstraint {
             }
         }
         write_pair(bodies, ia, ib, a, b);
+    }
+
+    /// The static-friction anchor point `i` carries into the next step: kept while it
+    /// sticks, moved to where the point is when it slides, none when it carried no load.
+    pub fn next_anchor(&self, i: usize) -> Option<(Vec3, Vec3)> {
+        let p = &self.points[i];
+        if p.normal_impulse <= 0.0 {
+            return None;
+        }
+        let limit = self.friction * p.normal_impulse;
+        let t = p.tangent_impulse;
+        let sliding = t[0] * t[0] + t[1] * t[1] >= (SLIDING_FRACTION * limit).powi(2);
+        let anchor = if sliding {
+            (p.body_anchor_a, p.body_anchor_b)
+        } else {
+            p.friction_anchor
+        };
+        (anchor.0.is_finite() && anchor.1.is_finite()).then_some(anchor)
     }
 
     /// The accumulated friction impulse of point `i` as a world vector (N s).

@@ -144,6 +144,12 @@ pub struct JointParams {
     /// Whether drives act in both the solve and the relax pass (the exact two-pass spring);
     /// false when the solver runs no relax pass.
     pub two_pass_drives: bool,
+    /// Largest natural frequency a drive may have on its row's effective mass (rad/s): the
+    /// joint stiffness cap. A stiffer drive reaches its target in about one substep, which a
+    /// single Gauss-Seidel pass over a chain of light and heavy bodies turns into an
+    /// oscillation that grows (measured: a humanoid with every joint driven at 5000 N m/rad
+    /// flies apart), so its stiffness is lowered to this, as a locked row's is.
+    pub max_drive_omega: f32,
 }
 
 /// Splits `q` into `swing * twist` with the twist about X; both with non-negative w.
@@ -642,10 +648,15 @@ enum DrivePass {
 }
 
 fn drive_map(spring: &Spring, m: f32, params: &JointParams) -> SpringMap {
+    if matches!(spring, Spring::Stiffness { .. }) && !(m > 0.0) {
+        return SpringMap::default();
+    }
+    let (b, a) = spring_coefficients(spring, m);
+    let b_max = (params.max_drive_omega as f64).powi(2);
+    let b = if b.is_nan() { 0.0 } else { b.min(b_max) };
     if params.two_pass_drives {
-        SpringMap::from_spring(spring, m, params.h)
+        SpringMap::new(b, a, params.h as f64)
     } else {
-        let (b, a) = spring_coefficients(spring, m);
         SpringMap::single_pass(b, a, params.h as f64)
     }
 }
