@@ -1,0 +1,329 @@
+//! A character: one spawned ragdoll seen as a whole. This module owns the bookkeeping that
+//! controllers and the state need and the rig does not keep: part and joint names, which
+//! parts are feet, masses, the facing, which side of each joint carries the load in stance,
+//! and the joints' drives as spawned (the baseline the supervisor restores after a
+//! controller).
+
+use glam::{Quat, Vec3};
+use marionette_physics::{Joint, OrientationDrive, PhysicsContext, Pose, RigidBody};
+use marionette_rig::ragdoll::{Ragdoll, spawn_ragdoll};
+use marionette_rig::settings::{PartShape, RagdollSettings};
+
+use crate::error::ControllerError;
+
+/// The drives of one joint (what a controller may change).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointDrives {
+    /// Per-axis drives of the linear axes.
+    pub linear: [Option<marionette_physics::Drive>; 3],
+    /// Per-axis drives of the angular axes (twist, swing Y, swing Z).
+    pub angular: [Option<marionette_physics::Drive>; 3],
+    /// The whole-orientation drive.
+    pub orientation: Option<OrientationDrive>,
+}
+
+impl JointDrives {
+    /// The drives of a joint component.
+    pub fn of(joint: &Joint) -> Self {
+        JointDrives {
+            linear: joint.linear.map(|a| a.drive),
+            angular: joint.angular.map(|a| a.drive),
+            orientation: joint.orientation_drive,
+        }
+    }
+
+    /// Writes these drives into a joint component (motions and limits are untouched).
+    pub fn write_to(&self, joint: &mut Joint) {
+        for (axis, d) in joint.linear.iter_mut().zip(self.linear) {
+            axis.drive = d;
+        }
+        for (axis, d) in joint.angular.iter_mut().zip(self.angular) {
+            axis.drive = d;
+        }
+        joint.orientation_drive = self.orientation;
+    }
+
+    /// True when no drive is set.
+    pub fn is_empty(&self) -> bool {
+        self.orientation.is_none()
+            && self.linear.iter().all(Option::is_none)
+            && self.angular.iter().all(Option::is_none)
+    }
+}
+
+/// One spawned character: its entities, names and the facts controllers build on.
+#[derive(Clone, Debug)]
+pub struct Character {
+    /// A name for logs and the timeline.
+    pub name: String,
+    /// Body entities, one per part (parents before children).
+    pub bodies: Vec<hecs::Entity>,
+    /// Joint entities, one per joint.
+    pub joints: Vec<hecs::Entity>,
+    /// Canonical part names (`pelvis`, `foot_l`, ...), one per body.
+    pub part_names: Vec<String>,
+    /// Parent and child part of each joint.
+    pub joint_parts: Vec<(usize, usize)>,
+    /// Part masses (kg).
+    pub part_masses: Vec<f32>,
+    /// Parts that stand on the ground: the feet (and toes).
+    pub feet: Vec<usize>,
+    /// For each joint, whether the support (the feet) lies on the child's side: then the
+    /// parent's side is the load the joint carries in stance (legs), else the child's (arms,
+    /// spine, head).
+    pub support_on_child_side: Vec<bool>,
+    /// For each joint, the parts on its child's side (the subtree below the joint).
+    pub child_subtree: Vec<Vec<usize>>,
+    /// Facing at spawn: rotation about +Y of the model's +Z (rad), counter-clockwise seen
+    /// from above.
+    pub facing_yaw: f32,
+    /// The joints' drives as spawned, restored whenever a controller is deactivated.
+    pub baseline_drives: Vec<JointDrives>,
+    /// Each foot's sole: its shape's vertices within 3 mm of its lowest at spawn, in the
+    /// foot's body frame (in the order of `feet`). Controllers place a foot's centre of
+    /// pressure on its sole.
+    pub foot_soles: Vec<Vec<Vec3>>,
+    /// The spawned ragdoll (bodies, joints and bone-to-part map, for skinning).
+    pub ragdoll: Ragdoll,
+}
+
+impl Character {
+    /// Spawns `settings` standing on a floor at height `floor_y`: the model's lowest hull
+    /// point on the floor, its origin over `position_xz` (x, z), turned by `facing_yaw`
+    /// about +Y, and detects contacts ([`PhysicsContext::detect_contacts`]) so that the
+    /// supervisor's first round sees the feet on the floor: spawn the scenery first.
+    ///
+    /// Errors: a ragdoll the rig or the physics refuses; a non-finite placement.
+    ///
+    /// ```
+    /// use marionette_controllers::Character;
+    /// use marionette_physics::{PhysicsContext, Settings};
+    ///
+    /// let settings = marionette_rig::humanoid::load_humanoid().unwrap();
+    /// let mut world = hecs::World::new();
+    /// let mut physics = PhysicsContext::new(Settings::default());
+    /// let character = Character::spawn_standing(
+    ///     "hero", &mut world, &mut physics, &settings, 0.0, glam::Vec2::ZERO, 0.0,
+    /// )
+    /// .unwrap();
+    /// assert_eq!(character.feet.len(), 2);
+    /// ```
+    pub fn spawn_standing(
+        name: &str,
+        world: &mut hecs::World,
+        physics: &mut PhysicsContext,
+        settings: &RagdollSettings,
+        floor_y: f32,
+        position_xz: glam::Vec2,
+        facing_yaw: f32,
+    ) -> Result<Character, ControllerError> {
+        let lowest = lowest_point(settings);
+        let placement = Pose::new(
+            Vec3::new(position_xz.x, floor_y - lowest, position_xz.y),
+            Quat::from_rotation_y(facing_yaw),
+        );
+        if !placement.is_finite() {
+            return Err(ControllerError::config(
+                "the character's placement is not finite",
+            ));
+        }
+        let ragdoll = spawn_ragdoll(world, physics, settings, &placement)?;
+        // Controllers judge the stance from contacts: let them see the feet on the floor
+        // before the first step.
+        physics.detect_contacts(world)?;
+        Character::from_ragdoll(name, world, settings, ragdoll, facing_yaw)
+    }
+
+    /// Wraps a ragdoll already spawned from `settings`.
+    ///
+    /// Errors: an entity of the ragdoll is missing from `world`, or the ragdoll does not match
+    /// the settings.
+    pub fn from_ragdoll(
+        name: &str,
+        world: &hecs::World,
+        settings: &RagdollSettings,
+        ragdoll: Ragdoll,
+        facing_yaw: f32,
+    ) -> Result<Character, ControllerError> {
+        if ragdoll.bodies.len() != settings.parts.len()
+            || ragdoll.joints.len() != settings.joints.len()
+        {
+            return Err(ControllerError::config(
+                "the ragdoll does not match its settings",
+            ));
+        }
+        let part_names: Vec<String> = settings.parts.iter().map(|p| p.name.clone()).collect();
+        let mut part_masses = Vec::with_capacity(ragdoll.bodies.len());
+        for (i, &e) in ragdoll.bodies.iter().enumerate() {
+            let body = world
+                .get::<&RigidBody>(e)
+                .map_err(|_| ControllerError::MissingEntity(part_names[i].clone()))?;
+            part_masses.push(body.mass());
+        }
+        let mut baseline_drives = Vec::with_capacity(ragdoll.joints.len());
+        for (i, &e) in ragdoll.joints.iter().enumerate() {
+            let joint = world
+                .get::<&Joint>(e)
+                .map_err(|_| ControllerError::MissingEntity(format!("joint {i}")))?;
+            baseline_drives.push(JointDrives::of(&joint));
+        }
+        let joint_parts: Vec<(usize, usize)> = settings
+            .joints
+            .iter()
+            .map(|j| (j.parent, j.child))
+            .collect();
+        let feet: Vec<usize> = part_names
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.starts_with("foot") || n.starts_with("toe"))
+            .map(|(i, _)| i)
+            .collect();
+        let n = part_names.len();
+        let mut children = vec![Vec::new(); n];
+        for &(p, c) in &joint_parts {
+            if p < n && c < n {
+                children[p].push(c);
+            }
+        }
+        let child_subtree: Vec<Vec<usize>> = joint_parts
+            .iter()
+            .map(|&(_, c)| {
+                let mut out = Vec::new();
+                let mut stack = vec![c];
+                while let Some(k) = stack.pop() {
+                    if k < n && !out.contains(&k) {
+                        out.push(k);
+                        stack.extend(children[k].iter().copied());
+                    }
+                }
+                out.sort_unstable();
+                out
+            })
+            .collect();
+        let foot_soles = feet
+            .iter()
+            .map(|&f| sole_of(world, ragdoll.bodies[f]))
+            .collect();
+        let support_on_child_side = child_subtree
+            .iter()
+            .map(|sub| sub.iter().any(|k| feet.contains(k)))
+            .collect();
+        Ok(Character {
+            name: name.to_owned(),
+            bodies: ragdoll.bodies.clone(),
+            joints: ragdoll.joints.clone(),
+            part_names,
+            joint_parts,
+            part_masses,
+            feet,
+            support_on_child_side,
+            child_subtree,
+            facing_yaw,
+            baseline_drives,
+            foot_soles,
+            ragdoll,
+        })
+    }
+
+    /// Total mass (kg).
+    pub fn total_mass(&self) -> f32 {
+        self.part_masses.iter().sum()
+    }
+
+    /// Index of the part named `name`.
+    pub fn part(&self, name: &str) -> Option<usize> {
+        self.part_names.iter().position(|n| n == name)
+    }
+
+    /// Index of the part named `name`, or [`ControllerError::MissingBody`].
+    pub fn require_part(&self, name: &str) -> Result<usize, ControllerError> {
+        self.part(name)
+            .ok_or_else(|| ControllerError::MissingBody(name.to_owned()))
+    }
+
+    /// Index of the joint whose child is part `child`.
+    pub fn joint_of_child(&self, child: usize) -> Option<usize> {
+        self.joint_parts.iter().position(|&(_, c)| c == child)
+    }
+
+    /// The name of a joint: its child part's name.
+    pub fn joint_name(&self, joint: usize) -> &str {
+        &self.part_names[self.joint_parts[joint].1]
+    }
+
+    /// Whether `entity` is one of this character's bodies.
+    pub fn owns_body(&self, entity: hecs::Entity) -> bool {
+        self.bodies.contains(&entity)
+    }
+
+    /// The character's facing direction in the world (horizontal unit vector).
+    pub fn facing(&self) -> Vec3 {
+        Quat::from_rotation_y(self.facing_yaw) * Vec3::Z
+    }
+
+    /// The horizontal direction `degrees` counter-clockwise (seen from above) from the facing.
+    pub fn direction(&self, degrees: f32) -> Vec3 {
+        Quat::from_rotation_y(self.facing_yaw + degrees.to_radians()) * Vec3::Z
+    }
+}
+
+/// The vertices of a body's polytope collider within 3 mm of its lowest (world Y), in the
+/// body's frame.
+fn sole_of(world: &hecs::World, body: hecs::Entity) -> Vec<Vec3> {
+    use marionette_physics::{Collider, Shape};
+    let (Ok(collider), Ok(pose)) = (world.get::<&Collider>(body), world.get::<&Pose>(body)) else {
+        return Vec::new();
+    };
+    let local: Vec<Vec3> = match &collider.shape {
+        Shape::ConvexHull(hull) => hull.vertices().to_vec(),
+        Shape::Cuboid { half_extents } => (0..8)
+            .map(|i| {
+                *half_extents
+                    * Vec3::new(
+                        if i & 1 == 0 { -1.0 } else { 1.0 },
+                        if i & 2 == 0 { -1.0 } else { 1.0 },
+                        if i & 4 == 0 { -1.0 } else { 1.0 },
+                    )
+            })
+            .collect(),
+        _ => return Vec::new(),
+    };
+    let in_body: Vec<Vec3> = local
+        .iter()
+        .map(|&v| collider.local_pose.transform_point(v))
+        .collect();
+    let lowest = in_body
+        .iter()
+        .map(|&v| pose.transform_point(v).y)
+        .fold(f32::INFINITY, f32::min);
+    in_body
+        .into_iter()
+        .filter(|&v| pose.transform_point(v).y < lowest + 0.003)
+        .collect()
+}
+
+/// Lowest point of the ragdoll's shapes in model space at the bind pose (m).
+pub fn lowest_point(settings: &RagdollSettings) -> f32 {
+    let mut lowest = f32::INFINITY;
+    for part in &settings.parts {
+        let pose = part.body_frame.to_pose();
+        match &part.shape {
+            PartShape::Hull { points } => {
+                for p in points {
+                    lowest = lowest.min(pose.transform_point(*p).y);
+                }
+            }
+            PartShape::Capsule {
+                half_height,
+                radius,
+                center,
+            } => {
+                for s in [-*half_height, *half_height] {
+                    let end = *center + Vec3::X * s;
+                    lowest = lowest.min(pose.transform_point(end).y - radius);
+                }
+            }
+        }
+    }
+    if lowest.is_finite() { lowest } else { 0.0 }
+}

@@ -1,0 +1,70 @@
+//! The crate's error type: every public failure of a controller, the supervisor, a scene file
+//! or the push test is a [`ControllerError`].
+
+use marionette_physics::PhysicsError;
+use marionette_rig::RigError;
+
+/// What went wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    /// A controller tried to write a value that is not finite (NaN or infinite).
+    #[error("controller '{controller}' wrote a non-finite {what}; nothing was written")]
+    NonFinite {
+        /// The controller.
+        controller: String,
+        /// What it wrote (e.g. "joint torque on 'shin_l'").
+        what: String,
+    },
+    /// A joint or part index outside the character.
+    #[error(
+        "controller '{controller}': {what} index {index} is out of range (the character has {len})"
+    )]
+    OutOfRange {
+        /// The controller.
+        controller: String,
+        /// "joint" or "part".
+        what: &'static str,
+        /// The index given.
+        index: usize,
+        /// How many there are.
+        len: usize,
+    },
+    /// A name that is not registered.
+    #[error("unknown controller '{name}' (registered: {known})")]
+    UnknownController {
+        /// The name asked for.
+        name: String,
+        /// The registered names, comma separated.
+        known: String,
+    },
+    /// The character lacks a bone a controller or command needs.
+    #[error("the character has no body named '{0}'")]
+    MissingBody(String),
+    /// A controller's parameters or a supervisor setting is invalid.
+    #[error("invalid configuration: {0}")]
+    InvalidConfig(String),
+    /// A scene file could not be read or parsed.
+    #[error("scene '{path}': {message}")]
+    Scene {
+        /// The file (or "<string>").
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The rig refused the model.
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    /// The physics engine refused the world.
+    #[error(transparent)]
+    Physics(#[from] PhysicsError),
+    /// An entity of the character is gone from the world.
+    #[error("an entity of the character is missing from the world: {0}")]
+    MissingEntity(String),
+}
+
+impl ControllerError {
+    /// An [`ControllerError::InvalidConfig`] from anything printable.
+    pub fn config(message: impl Into<String>) -> Self {
+        ControllerError::InvalidConfig(message.into())
+    }
+}

@@ -1,0 +1,270 @@
+//! A supervised simulation: the world, the physics context, the supervised characters and
+//! scheduled pushes, stepped frame by frame. This module owns the frame loop that scene
+//! files, the command line, the push test and the viewer share:
+//!
+//! 1. [`run_supervisors`] (state, bidding, control),
+//! 2. the pushes active in this frame (a horizontal force at a body's centre of mass),
+//! 3. [`PhysicsContext::step`].
+//!
+//! It also owns [`character_settings`], the physics settings a standing character needs.
+
+use std::str::FromStr;
+
+use glam::Vec3;
+use marionette_physics::{PhysicsContext, PhysicsSnapshot, Pose, RigidBody, Settings};
+
+use crate::controller::add_external_force;
+use crate::error::ControllerError;
+use crate::supervisor::{Supervisor, run_supervisors};
+
+/// The frame time step of simulations built here (s): 60 Hz.
+pub const DEFAULT_DT: f32 = 1.0 / 60.0;
+
+/// Physics settings for articulated characters: the defaults with 12 substeps.
+///
+/// A standing character puts its whole weight through two light feet, and the soft rows of
+/// the sequential-impulse solver are only as stiff as the lighter body allows. Measured with
+/// the balance controller on the shipped humanoid (60 s of quiet stance): at 4 substeps it
+/// falls within 3 s; at 8 it stands but its feet creep 1.5 mm/s; at 12 they creep less than
+/// 0.02 mm/s. A 19-body character costs about 3x the 4-substep step, a fraction of a
+/// millisecond per frame.
+pub fn character_settings() -> Settings {
+    Settings {
+        substeps: 12,
+        ..Settings::default()
+    }
+}
+
+/// A push: a horizontal force at a body's centre of mass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Push {
+    /// Start time (s).
+    pub start: f32,
+    /// The body pushed (canonical part name, e.g. `pelvis`).
+    pub body: String,
+    /// Direction in degrees: 0 is the character's facing (+Z), counter-clockwise seen from
+    /// above (90 is the character's left).
+    pub direction_deg: f32,
+    /// Impulse (N s): the force is `impulse / duration`.
+    pub impulse_ns: f32,
+    /// Duration (s).
+    pub duration: f32,
+}
+
+impl Push {
+    /// Whether the push acts over the frame `[t, t + dt)`, and with which fraction of it.
+    fn overlap(&self, t: f32, dt: f32) -> f32 {
+        let (a, b) = (self.start.max(t), (self.start + self.duration).min(t + dt));
+        ((b - a) / dt).clamp(0.0, 1.0)
+    }
+
+    fn validate(&self) -> Result<(), ControllerError> {
+        let ok = self.start.is_finite()
+            && self.start >= 0.0
+            && self.direction_deg.is_finite()
+            && self.impulse_ns.is_finite()
+            && self.impulse_ns >= 0.0
+            && self.duration.is_finite()
+            && self.duration > 0.0;
+        if ok {
+            Ok(())
+        } else {
+            Err(ControllerError::config(format!(
+                "push {self:?}: start >= 0, impulse >= 0 and duration > 0 must be finite"
+            )))
+        }
+    }
+}
+
+impl FromStr for Push {
+    type Err = ControllerError;
+
+    /// Parses `T:BODY:DEG:NS:DUR`, e.g. `2.0:pelvis:90:20:0.2`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let parts: Vec<&str> = s.split(':').collect();
+        let bad = |why: &str| {
+            ControllerError::config(format!(
+                "push '{s}': {why} (expected T:BODY:DEG:NS:DUR, e.g. 2.0:pelvis:90:20:0.2)"
+            ))
+        };
+        if parts.len() != 5 {
+            return Err(bad("five fields separated by ':'"));
+        }
+        let num = |i: usize, what: &str| {
+            parts[i]
+                .trim()
+                .parse::<f32>()
+                .map_err(|_| bad(&format!("{what} '{}' is not a number", parts[i])))
+        };
+        let push = Push {
+            start: num(0, "start time")?,
+            body: parts[1].trim().to_owned(),
+            direction_deg: num(2, "direction")?,
+            impulse_ns: num(3, "impulse")?,
+            duration: num(4, "duration")?,
+        };
+        if push.body.is_empty() {
+            return Err(bad("the body name is empty"));
+        }
+        push.validate()?;
+        Ok(push)
+    }
+}
+
+/// A world with supervised characters, stepped frame by frame.
+pub struct Simulation {
+    /// The ECS world.
+    pub world: hecs::World,
+    /// The physics context.
+    pub physics: PhysicsContext,
+    /// Frame time step (s).
+    pub dt: f32,
+    /// Simulated time (s).
+    pub time: f32,
+    /// The entities that carry each character's [`Supervisor`], in scene order.
+    pub characters: Vec<hecs::Entity>,
+    pushes: Vec<(usize, Push, usize)>,
+}
+
+/// A saved [`Simulation`]: physics state, supervisors and time.
+pub struct SimulationSnapshot {
+    physics: PhysicsSnapshot,
+    supervisors: Vec<Supervisor>,
+    time: f32,
+}
+
+impl Simulation {
+    /// An empty simulation with `settings` and frame step `dt`.
+    pub fn new(settings: Settings, dt: f32) -> Result<Simulation, ControllerError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ControllerError::config(format!(
+                "the frame time step must be finite and positive, got {dt}"
+            )));
+        }
+        Ok(Simulation {
+            world: hecs::World::new(),
+            physics: PhysicsContext::new(settings),
+            dt,
+            time: 0.0,
+            characters: Vec::new(),
+            pushes: Vec::new(),
+        })
+    }
+
+    /// Adds a supervised character; returns its index.
+    pub fn add_character(&mut self, supervisor: Supervisor) -> usize {
+        let e = self.world.spawn((supervisor,));
+        self.characters.push(e);
+        self.characters.len() - 1
+    }
+
+    /// The supervisor of character `i`.
+    pub fn supervisor(&self, i: usize) -> Result<hecs::Ref<'_, Supervisor>, ControllerError> {
+        let e = *self
+            .characters
+            .get(i)
+            .ok_or_else(|| ControllerError::config(format!("no character {i}")))?;
+        self.world
+            .get::<&Supervisor>(e)
+            .map_err(|_| ControllerError::MissingEntity(format!("supervisor of character {i}")))
+    }
+
+    /// The supervisor of character `i`, to change its goal or weights.
+    pub fn supervisor_mut(
+        &mut self,
+        i: usize,
+    ) -> Result<hecs::RefMut<'_, Supervisor>, ControllerError> {
+        let e = *self
+            .characters
+            .get(i)
+            .ok_or_else(|| ControllerError::config(format!("no character {i}")))?;
+        self.world
+            .get::<&mut Supervisor>(e)
+            .map_err(|_| ControllerError::MissingEntity(format!("supervisor of character {i}")))
+    }
+
+    /// Schedules a push on character `i`. Errors: an unknown character or body, a push
+    /// that is not finite, negative or of zero duration.
+    pub fn add_push(&mut self, character: usize, push: Push) -> Result<(), ControllerError> {
+        push.validate()?;
+        let part = {
+            let sup = self.supervisor(character)?;
+            sup.character().require_part(&push.body)?
+        };
+        self.pushes.push((character, push, part));
+        Ok(())
+    }
+
+    /// Removes every scheduled push.
+    pub fn clear_pushes(&mut self) {
+        self.pushes.clear();
+    }
+
+    /// One frame: supervisors, pushes, physics.
+    pub fn step(&mut self) -> Result<(), ControllerError> {
+        run_supervisors(&mut self.world, &self.physics, self.dt)?;
+        for i in 0..self.pushes.len() {
+            let (c, ref push, part) = self.pushes[i];
+            let fraction = push.overlap(self.time, self.dt);
+            if fraction <= 0.0 {
+                continue;
+            }
+            let (entity, direction) = {
+                let sup = self.supervisor(c)?;
+                let ch = sup.character();
+                (ch.bodies[part], ch.direction(push.direction_deg))
+            };
+            // The mean force over the frame gives the push's exact impulse.
+            let force = direction * (push.impulse_ns / push.duration * fraction);
+            add_external_force(&mut self.world, entity, force, Vec3::ZERO)
+                .map_err(|_| ControllerError::MissingEntity(push.body.clone()))?;
+        }
+        self.physics.step(&mut self.world, self.dt)?;
+        self.time += self.dt;
+        Ok(())
+    }
+
+    /// Steps until `seconds` more have passed (whole frames).
+    pub fn run_for(&mut self, seconds: f32) -> Result<(), ControllerError> {
+        let frames = (seconds / self.dt).round().max(0.0) as usize;
+        for _ in 0..frames {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Saves the physics state, every supervisor and the time. Errors: a controller that
+    /// cannot be copied.
+    pub fn snapshot(&self) -> Result<SimulationSnapshot, ControllerError> {
+        let mut supervisors = Vec::with_capacity(self.characters.len());
+        for i in 0..self.characters.len() {
+            supervisors.push(self.supervisor(i)?.try_clone()?);
+        }
+        Ok(SimulationSnapshot {
+            physics: self.physics.snapshot(&self.world),
+            supervisors,
+            time: self.time,
+        })
+    }
+
+    /// Restores a snapshot of this simulation (pushes are cleared): the run continues
+    /// bit-identically to the one the snapshot was taken from.
+    pub fn restore(&mut self, snapshot: &SimulationSnapshot) -> Result<(), ControllerError> {
+        self.physics.restore(&mut self.world, &snapshot.physics)?;
+        for (i, s) in snapshot.supervisors.iter().enumerate() {
+            *self.supervisor_mut(i)? = s.try_clone()?;
+        }
+        self.time = snapshot.time;
+        self.pushes.clear();
+        Ok(())
+    }
+
+    /// Whether every body of the world has a finite pose and velocity.
+    pub fn is_finite(&self) -> bool {
+        let mut q = self
+            .world
+            .query::<(&RigidBody, &Pose, &marionette_physics::Velocity)>();
+        q.iter()
+            .all(|(_, p, v)| p.is_finite() && v.linear.is_finite() && v.angular.is_finite())
+    }
+}
