@@ -127,6 +127,11 @@ impl<'w> ControlContext<'w> {
         }
     }
 
+    /// The forces and torques this context added: `(body entity, force, torque)`.
+    pub fn take_applied(&mut self) -> Vec<(hecs::Entity, Vec3, Vec3)> {
+        std::mem::take(&mut self.applied)
+    }
+
     /// Takes back every force and torque this context added (for a controller that failed
     /// halfway through its step: nothing it did may act).
     pub fn undo_forces(&mut self) {

@@ -75,6 +75,8 @@ pub struct BiddingRound {
     /// Drives the previous controller left behind (restored by the supervisor; 0 for a
     /// well-behaved controller).
     pub leftover_drives: usize,
+    /// Length of the hand-over blend started by this round (s; 0 without a switch).
+    pub blend_s: f32,
 }
 
 impl BiddingRound {
@@ -97,6 +99,10 @@ pub struct SupervisorConfig {
     /// Most rounds kept in the timeline; older ones are dropped (counted in
     /// [`Timeline::dropped`]). Rounds that switched are always kept.
     pub max_rounds: usize,
+    /// Hand-over blend (s): after a switch the old controller's drives and last torques,
+    /// held by the supervisor, fade linearly to nothing over this time, so the body does not
+    /// go from held to limp in one frame; 0 switches hard.
+    pub blend_s: f32,
 }
 
 impl Default for SupervisorConfig {
@@ -106,6 +112,7 @@ impl Default for SupervisorConfig {
             max_cooldown: 30.0,
             failure_window: 30.0,
             max_rounds: 10_000,
+            blend_s: 0.2,
         }
     }
 }
@@ -136,6 +143,55 @@ impl Timeline {
             best = best.max(hi - lo + 1);
         }
         best
+    }
+}
+
+/// The old controller's drives and last torques, fading out under the supervisor.
+#[derive(Clone)]
+struct Blend {
+    start: f32,
+    /// Per joint: the old controller's drives, `None` where it had none or the new
+    /// controller has taken the joint.
+    drives: Vec<Option<JointDrives>>,
+    /// Per joint: what the blend wrote last (to see whether the new controller took it).
+    written: Vec<Option<JointDrives>>,
+    /// The old controller's last forces and torques: (body, force, torque).
+    forces: Vec<(hecs::Entity, Vec3, Vec3)>,
+}
+
+/// `drives` with every spring and force cap scaled by `s` in stiffness terms.
+fn scale_drives(drives: &JointDrives, s: f32) -> JointDrives {
+    use marionette_physics::Spring;
+    let spring = |sp: Spring| match sp {
+        Spring::Stiffness { stiffness, damping } => Spring::Stiffness {
+            stiffness: stiffness * s,
+            damping: damping * s,
+        },
+        Spring::Frequency {
+            hertz,
+            damping_ratio,
+        } => Spring::Frequency {
+            hertz: hertz * s.sqrt(),
+            damping_ratio,
+        },
+    };
+    let axis = |d: Option<marionette_physics::Drive>| {
+        d.map(|d| marionette_physics::Drive {
+            spring: spring(d.spring),
+            max_force: d.max_force * s,
+            ..d
+        })
+    };
+    JointDrives {
+        linear: drives.linear.map(axis),
+        angular: drives.angular.map(axis),
+        orientation: drives
+            .orientation
+            .map(|o| marionette_physics::OrientationDrive {
+                spring: spring(o.spring),
+                max_torque: o.max_torque * s,
+                ..o
+            }),
     }
 }
 
@@ -182,6 +238,8 @@ pub struct Supervisor {
     errors: Vec<String>,
     dt_last: f32,
     started: bool,
+    last_applied: Vec<(hecs::Entity, Vec3, Vec3)>,
+    blend: Option<Blend>,
 }
 
 impl Default for Supervisor {
@@ -219,6 +277,8 @@ impl Default for Supervisor {
             errors: vec![],
             dt_last: 0.0,
             started: false,
+            last_applied: vec![],
+            blend: None,
         }
     }
 }
@@ -390,6 +450,8 @@ impl Supervisor {
             self.round(world, physics, reason)?;
         }
 
+        self.apply_blend(world)?;
+
         // Step the active controller; an error is its failure.
         let active = self.active;
         let result = {
@@ -406,6 +468,8 @@ impl Supervisor {
             if result.is_err() {
                 // Nothing a failing step did may act.
                 ctx.undo_forces();
+            } else {
+                self.last_applied = ctx.take_applied();
             }
             result
         };
@@ -514,6 +578,11 @@ impl Supervisor {
             previous: self.slots[previous].controller.name().to_owned(),
             winner: self.slots[self.active].controller.name().to_owned(),
             leftover_drives: leftover,
+            blend_s: if winner != previous {
+                self.config.blend_s.max(0.0)
+            } else {
+                0.0
+            },
         };
         self.timeline.total_rounds += 1;
         if round.switched() {
@@ -536,6 +605,16 @@ impl Supervisor {
         from: usize,
         to: usize,
     ) -> Result<usize, ControllerError> {
+        // What the old controller holds the body with, to fade out after the switch.
+        let mut held = Vec::with_capacity(self.character.joints.len());
+        for (j, &e) in self.character.joints.iter().enumerate() {
+            let joint = world
+                .get::<&Joint>(e)
+                .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
+            let drives = JointDrives::of(&joint);
+            held.push((drives != self.character.baseline_drives[j]).then_some(drives));
+        }
+        let forces = std::mem::take(&mut self.last_applied);
         {
             let name = self.slots[from].controller.name().to_owned();
             let mut ctx = ControlContext::new(
@@ -549,6 +628,13 @@ impl Supervisor {
             self.slots[from].controller.deactivate(&mut ctx);
         }
         let leftover = self.restore_baseline(world)?;
+        // A previous blend still running ends here: the new one replaces it.
+        self.blend = (self.config.blend_s > 0.0).then(|| Blend {
+            start: self.state.time,
+            written: vec![None; held.len()],
+            drives: held,
+            forces,
+        });
         self.active = to;
         let result = {
             let name = self.slots[to].controller.name().to_owned();
@@ -582,6 +668,50 @@ impl Supervisor {
             self.active = self.default;
         }
         Ok(leftover)
+    }
+
+    /// One frame of the hand-over blend: the old controller's drives, scaled down linearly
+    /// with time, on every joint the new controller has not taken; its last torques likewise.
+    /// At the end every blended joint is back to its baseline.
+    fn apply_blend(&mut self, world: &mut hecs::World) -> Result<(), ControllerError> {
+        let Some(mut blend) = self.blend.take() else {
+            return Ok(());
+        };
+        let s = 1.0 - (self.state.time - blend.start) / self.config.blend_s.max(1e-6);
+        for (j, &e) in self.character.joints.iter().enumerate() {
+            let Some(held) = blend.drives[j] else {
+                continue;
+            };
+            let mut joint = world
+                .get::<&mut Joint>(e)
+                .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
+            let expected = blend.written[j].unwrap_or(self.character.baseline_drives[j]);
+            if JointDrives::of(&joint) != expected {
+                // The new controller drives this joint now.
+                blend.drives[j] = None;
+                continue;
+            }
+            let drives = if s > 0.0 {
+                scale_drives(&held, s)
+            } else {
+                self.character.baseline_drives[j]
+            };
+            drives.write_to(&mut joint);
+            blend.written[j] = Some(drives);
+        }
+        if s > 0.0 {
+            for &(e, force, torque) in &blend.forces {
+                crate::controller::add_external_force(world, e, force * s, torque * s)
+                    .map_err(|_| ControllerError::MissingEntity("a blended body".into()))?;
+            }
+            self.blend = Some(blend);
+        }
+        Ok(())
+    }
+
+    /// Whether a hand-over blend is running.
+    pub fn is_blending(&self) -> bool {
+        self.blend.is_some()
     }
 
     /// Puts every joint's drives back to the baseline; returns how many joints differed.
@@ -631,6 +761,8 @@ impl Supervisor {
             errors: self.errors.clone(),
             dt_last: self.dt_last,
             started: self.started,
+            last_applied: self.last_applied.clone(),
+            blend: self.blend.clone(),
         })
     }
 

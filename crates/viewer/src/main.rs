@@ -1,61 +1,64 @@
 //! Marionette viewer. The wgpu + egui window is not built yet (see the viewer issue); until
-//! then this binary rigs the shipped humanoid (`assets/humanoid.glb` with its limits and
-//! properties files), drops it on the floor headless and prints how it settles.
+//! then this binary runs the shipped humanoid headless under its supervisor (ragdoll and
+//! balance), pushes it at 3 s and at 6 s, and prints each second what holds it and how high
+//! its centre of mass is.
 
-use marionette_physics::glam::Vec3;
-use marionette_physics::{PhysicsContext, Pose, Settings, scenes};
+use marionette_controllers::{ControllerRegistry, Push, SceneFile};
 
 fn main() {
     println!(
-        "Marionette viewer: the window is not built yet (viewer issue); running the shipped humanoid headless."
+        "Marionette viewer: the window is not built yet (viewer issue); running the shipped \
+         humanoid headless with its supervisor."
     );
-    let settings = match marionette_rig::humanoid::load_humanoid() {
+    let registry = ControllerRegistry::with_builtins();
+    let mut sim = match SceneFile::single("humanoid", &["ragdoll", "balance"]).build(&registry) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("cannot load the shipped humanoid: {e}");
+            eprintln!("cannot build the scene: {e}");
             std::process::exit(1);
         }
     };
-    println!(
-        "{} bodies, {} joints, {:.1} kg",
-        settings.parts.len(),
-        settings.joints.len(),
-        settings.total_mass()
-    );
-    let mut world = hecs::World::new();
-    scenes::spawn_ground(&mut world);
-    let mut context = PhysicsContext::new(Settings::default());
-    let ragdoll = match marionette_rig::ragdoll::spawn_ragdoll(
-        &mut world,
-        &mut context,
-        &settings,
-        &Pose::from_translation(Vec3::new(0.0, 0.5, 0.0)),
-    ) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("cannot spawn the humanoid: {e}");
-            std::process::exit(1);
-        }
-    };
-    for second in 1..=5 {
-        for _ in 0..60 {
-            if let Err(e) = context.step(&mut world, 1.0 / 60.0) {
-                eprintln!("step failed: {e}");
+    let pushes = [
+        ("3.0:pelvis:0:15:0.2", "a 15 N s push from behind"),
+        ("6.0:pelvis:90:60:0.2", "a 60 N s push from its right"),
+    ];
+    for (push, what) in pushes {
+        let push: Push = match push.parse() {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("{e}");
                 std::process::exit(1);
             }
+        };
+        println!("at {:.0} s: {what}", push.start);
+        if let Err(e) = sim.add_push(0, push) {
+            eprintln!("{e}");
+            std::process::exit(1);
         }
-        let mut energy = 0.0f32;
-        for &e in &ragdoll.bodies {
-            let (Ok(body), Ok(vel), Ok(pose)) = (
-                world.get::<&marionette_physics::RigidBody>(e),
-                world.get::<&marionette_physics::Velocity>(e),
-                world.get::<&Pose>(e),
-            ) else {
-                continue;
-            };
-            energy += 0.5 * body.mass() * vel.linear.length_squared()
-                + 0.5 * vel.angular.dot(body.world_inertia(&pose) * vel.angular);
+    }
+    for second in 1..=9 {
+        if let Err(e) = sim.run_for(1.0) {
+            eprintln!("step failed: {e}");
+            std::process::exit(1);
         }
-        println!("t = {second} s  kinetic energy = {energy:.6} J");
+        let Ok(sup) = sim.supervisor(0) else {
+            std::process::exit(1);
+        };
+        let s = sup.state();
+        println!(
+            "t = {second} s  {:8}  COM {:.3} m high, {:.3} m/s",
+            sup.active_name(),
+            s.com.y,
+            s.com_velocity.length()
+        );
+    }
+    let Ok(sup) = sim.supervisor(0) else {
+        std::process::exit(1);
+    };
+    for r in &sup.timeline().switches {
+        println!(
+            "switch at {:.3} s: {} -> {} ({:?})",
+            r.time, r.previous, r.winner, r.reason
+        );
     }
 }

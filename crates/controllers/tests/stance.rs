@@ -1,0 +1,128 @@
+//! Quiet stance of the shipped humanoid under the balance controller, and the state the
+//! controllers read, checked against physics.
+
+mod common;
+
+use common::*;
+
+/// 60 s of quiet stance: after the initial hand-over to balance, no switch; the COM height
+/// stays within 2 cm of its start; the feet do not creep.
+#[test]
+fn sixty_seconds_of_quiet_stance() {
+    let mut sim = humanoid(&["ragdoll", "balance"]);
+    // The state is first computed by the first frame's update, before its step: the start.
+    sim.step().unwrap();
+    let start_height = sim.supervisor(0).unwrap().state().com.y;
+    assert!(start_height > 0.9);
+    sim.run_for(5.0).unwrap();
+    let settled = sim.supervisor(0).unwrap().state().com;
+    let mut worst_height = 0.0f32;
+    for _ in 0..(55.0 / sim.dt) as usize {
+        sim.step().unwrap();
+        let h = sim.supervisor(0).unwrap().state().com.y;
+        worst_height = worst_height.max((h - start_height).abs());
+    }
+    let sup = sim.supervisor(0).unwrap();
+    let switches = &sup.timeline().switches;
+    assert_eq!(switches.len(), 1, "switches: {switches:?}");
+    assert_eq!(switches[0].time, 0.0);
+    assert_eq!(switches[0].winner, "balance");
+    assert_eq!(sup.active_name(), "balance");
+    assert!(worst_height < 0.02, "COM height moved {worst_height} m");
+    // Creep: the COM (and with it the feet) may not wander. 5 mm in 55 s is 0.1 mm/s; the
+    // shipped settings measure well below that.
+    let drift = (sup.state().com - settled) * glam::Vec3::new(1.0, 0.0, 1.0);
+    assert!(
+        drift.length() < 0.005,
+        "the stance drifted {} m",
+        drift.length()
+    );
+    assert!(sup.state().capture_point_to_support_edge > 0.05);
+    assert!(sup.state().com_velocity.length() < 0.02);
+}
+
+/// The state's quantities agree with Newton: in quiet stance the ground carries the weight,
+/// the COM's projection and the capture point lie inside the support polygon, both feet
+/// carry load, and the joints stay closed.
+#[test]
+fn state_in_quiet_stance_obeys_newton() {
+    let mut sim = humanoid(&["ragdoll", "balance"]);
+    sim.run_for(3.0).unwrap();
+    let sup = sim.supervisor(0).unwrap();
+    let s = sup.state();
+    let weight = s.mass * 9.81;
+    // Ground reaction within 3 % of the weight (the body is at rest: a = 0).
+    let grf = s.ground_reaction_force;
+    assert!(
+        (grf.y - weight).abs() < 0.03 * weight,
+        "ground reaction {grf} vs weight {weight}"
+    );
+    assert!(
+        grf.x.abs() + grf.z.abs() < 0.03 * weight,
+        "horizontal ground force {grf}"
+    );
+    assert!(s.com_acceleration_filtered.length() < 0.3);
+    assert!(s.feet_on_ground.iter().all(|&f| f));
+    assert!(s.support.vertices.len() >= 4);
+    assert!(
+        s.com_to_support_edge > 0.05,
+        "COM {} from the edge",
+        s.com_to_support_edge
+    );
+    assert!(s.com_to_support_centre < 0.03);
+    // omega = sqrt(g / h) with the COM about a metre up.
+    assert!((s.omega - (9.81f32 / s.com_height).sqrt()).abs() < 1e-4);
+    assert!((0.9..1.1).contains(&s.com_height));
+    // The centre of pressure lies under the COM (static equilibrium).
+    let cop = s.centre_of_pressure.unwrap();
+    let com = glam::Vec2::new(s.com.x, s.com.z);
+    assert!((cop - com).length() < 0.02, "COP {cop} vs COM {com}");
+    // Joints closed to within a few millimetres under the body's weight.
+    assert!(
+        s.max_joint_separation < 0.005,
+        "joint error {}",
+        s.max_joint_separation
+    );
+    // One entry per joint, angles and rates finite.
+    assert_eq!(s.joints.len(), sup.character().joints.len());
+    assert_eq!(s.state_vector().len(), 6 * s.joints.len());
+    assert!(s.state_vector().iter().all(|x| x.is_finite()));
+}
+
+/// The COM velocity is the momentum over the mass, and its acceleration in free fall is g.
+#[test]
+fn com_velocity_and_acceleration_in_free_fall() {
+    let mut sim = humanoid(&["ragdoll"]);
+    // Lift everything 2 m so the ragdoll falls freely for a while.
+    for (_, pose) in sim
+        .world
+        .query_mut::<(
+            &marionette_physics::RigidBody,
+            &mut marionette_physics::Pose,
+        )>()
+        .into_iter()
+        .filter(|(b, _)| b.is_dynamic())
+    {
+        pose.position.y += 2.0;
+    }
+    sim.physics.detect_contacts(&mut sim.world).unwrap();
+    for _ in 0..10 {
+        sim.step().unwrap();
+    }
+    let sup = sim.supervisor(0).unwrap();
+    let s = sup.state();
+    assert!(s.support.is_empty());
+    // Free fall for 9 frames (the state lags the step by one).
+    let expected_v = -9.81 * 9.0 * sim.dt;
+    assert!(
+        (s.com_velocity.y - expected_v).abs() < 0.01,
+        "v {}",
+        s.com_velocity.y
+    );
+    assert!(
+        (s.com_acceleration.y + 9.81).abs() < 0.05,
+        "a {}",
+        s.com_acceleration.y
+    );
+    assert!(s.ground_reaction_force.length() < 1e-3);
+}
