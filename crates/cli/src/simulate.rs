@@ -28,6 +28,9 @@ pub struct SimulateArgs {
     /// Controllers of a --model character, the default (fallback) first.
     #[arg(long, value_delimiter = ',', default_value = "ragdoll,balance")]
     controllers: Vec<String>,
+    /// Include every bidding round (not only the switches) in the output.
+    #[arg(long)]
+    timeline: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -73,6 +76,8 @@ struct CharacterOut {
     com: ComPath,
     max_joint_error_mm: f32,
     controller_errors: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    timeline: Option<Vec<SwitchOut>>,
 }
 
 #[derive(Serialize)]
@@ -206,6 +211,28 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
                         .collect(),
                 })
                 .collect(),
+            timeline: args.timeline.then(|| {
+                timeline
+                    .rounds
+                    .iter()
+                    .map(|r| SwitchOut {
+                        time_s: r.time,
+                        from: r.previous.clone(),
+                        to: r.winner.clone(),
+                        reason: format!("{:?}", r.reason),
+                        bids: r
+                            .bids
+                            .iter()
+                            .map(|b| BidOut {
+                                controller: b.controller.clone(),
+                                bid: b.bid,
+                                weight: b.weight,
+                                effective: b.effective,
+                            })
+                            .collect(),
+                    })
+                    .collect()
+            }),
             bidding_rounds: timeline.total_rounds,
             max_switches_in_1s: timeline.max_switches_in(1.0),
             com: ComPath {
@@ -249,10 +276,20 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
                 c.com.max_horizontal_offset_m,
                 c.max_joint_error_mm
             );
-            for s in &c.switches {
+            let rounds = c.timeline.as_ref().unwrap_or(&c.switches);
+            for s in rounds {
+                let bids: Vec<String> = s
+                    .bids
+                    .iter()
+                    .map(|b| format!("{} {:.2} x {:.2}", b.controller, b.bid, b.weight))
+                    .collect();
                 println!(
-                    "  {:7.3} s  {} -> {}  ({})",
-                    s.time_s, s.from, s.to, s.reason
+                    "  {:7.3} s  {} -> {}  ({})  bids: {}",
+                    s.time_s,
+                    s.from,
+                    s.to,
+                    s.reason,
+                    bids.join(", ")
                 );
             }
         }

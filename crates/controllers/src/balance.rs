@@ -32,7 +32,9 @@ use crate::error::ControllerError;
 pub struct BalanceParams {
     /// Largest COM speed to bid (m/s). The thesis's 0.3 m/s: a quiet stance sways at a few cm/s.
     pub max_com_speed: f32,
-    /// Largest low-passed COM acceleration to bid (m/s^2).
+    /// Largest low-passed COM acceleration to bid (m/s^2). The thesis's 0.1 m/s^2 is below
+    /// the contact chatter of a quiet stance here (measured: up to 0.31 m/s^2 over 60 s), so
+    /// 2 m/s^2: a falling body exceeds it within a few frames (g sin 15 deg = 2.5 m/s^2).
     pub max_com_acceleration: f32,
     /// Largest pelvis tilt to bid (degrees).
     pub max_tilt_deg: f32,
@@ -40,11 +42,19 @@ pub struct BalanceParams {
     pub fail_tilt_deg: f32,
     /// The COM projection and the capture point must be this far inside the polygon to bid (m).
     pub entry_margin: f32,
-    /// It fails when the capture point is this far outside the polygon (m).
+    /// It fails when the capture point is this far outside the polygon (m). Measured with
+    /// the push test (`Trial::capture_excursion_m`): no trial that survived ever had its
+    /// capture point outside the polygon, and with this margin disabled every trial whose
+    /// capture point left it fell anyway, stiffly. So the recoverable region is the polygon;
+    /// 2 cm beyond it (a margin for contact noise, and hysteresis against the 1 cm entry
+    /// margin) hands the body to the ragdoll before it falls frozen.
     pub fail_capture_margin: f32,
     /// How long the capture point may stay beyond `fail_capture_margin` before it fails (s).
     pub fail_time: f32,
-    /// Posture stiffness in units of the joint's gravitational stiffness `m g l`.
+    /// Posture stiffness in units of the joint's gravitational stiffness `m g l` (the least
+    /// that holds the carried mass up at all). Measured with the push test: 2 -> 30 % of the
+    /// bound at 135 deg, 4 -> 60 %, 6 -> 65 % (and 88-117 % elsewhere); 6 still lets a 10 N s
+    /// push visibly bend the body.
     pub stiffness_scale: f32,
     /// Damping ratio of the posture drives (about the carried mass's inertia `m l^2`).
     pub damping_ratio: f32,

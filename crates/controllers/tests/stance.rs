@@ -17,11 +17,29 @@ fn sixty_seconds_of_quiet_stance() {
     sim.run_for(5.0).unwrap();
     let settled = sim.supervisor(0).unwrap().state().com;
     let mut worst_height = 0.0f32;
+    let (mut worst_speed, mut worst_accel) = (0.0f32, 0.0f32);
     for _ in 0..(55.0 / sim.dt) as usize {
         sim.step().unwrap();
-        let h = sim.supervisor(0).unwrap().state().com.y;
-        worst_height = worst_height.max((h - start_height).abs());
+        let sup = sim.supervisor(0).unwrap();
+        let s = sup.state();
+        worst_height = worst_height.max((s.com.y - start_height).abs());
+        worst_speed = worst_speed.max(s.com_velocity.length());
+        worst_accel = worst_accel.max(s.com_acceleration_filtered.length());
     }
+    eprintln!(
+        "quiet stance: COM speed <= {worst_speed} m/s, filtered acceleration <= {worst_accel} m/s^2"
+    );
+    // Balance's own preconditions keep holding in its quiet stance, with room to spare: the
+    // sway stays well under the bid's 0.3 m/s and 2 m/s^2.
+    let limits = marionette_controllers::BalanceParams::default();
+    assert!(
+        worst_speed < 0.25 * limits.max_com_speed,
+        "sway {worst_speed} m/s"
+    );
+    assert!(
+        worst_accel < 0.5 * limits.max_com_acceleration,
+        "sway {worst_accel} m/s^2"
+    );
     let sup = sim.supervisor(0).unwrap();
     let switches = &sup.timeline().switches;
     assert_eq!(switches.len(), 1, "switches: {switches:?}");

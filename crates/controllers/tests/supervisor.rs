@@ -392,3 +392,18 @@ weight = 0.0
     assert_eq!(sup.character().name, "hero");
     assert!((sup.character().facing() - Vec3::X).length() < 1e-5);
 }
+
+/// The scene the project ships builds, and its character stands.
+#[test]
+fn the_shipped_scene_builds_and_stands() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenes/stand.toml");
+    let scene = SceneFile::load(&path).unwrap();
+    let mut sim = scene.build(&ControllerRegistry::with_builtins()).unwrap();
+    assert_eq!(sim.physics.settings.substeps, 12);
+    sim.run_for(3.0).unwrap();
+    let sup = sim.supervisor(0).unwrap();
+    assert_eq!(sup.character().name, "hero");
+    assert_eq!(sup.active_name(), "balance");
+    assert!(sup.state().com.y > 0.95);
+}
