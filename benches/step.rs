@@ -6,6 +6,9 @@
 //!
 //! - `humanoid_rest`: the 19-body capsule humanoid lying settled on the ground box;
 //! - `box_stack_10`: a settled stack of ten 1 m boxes;
+//! - `supervised_stance_4` / `supervised_stance_12`: one frame of the shipped humanoid in quiet
+//!   stance (supervisor + balance + physics step) at 4 and at 12 substeps (the character
+//!   settings), after 1 s of settling, side by side;
 //! - `pile160_step`: pile160 L at 4 substeps after 100 steps, while the ragdolls are landing.
 //!   Criterion times consecutive steps, so the samples span roughly steps 100 to 400 of the
 //!   pile; `cargo bench -p marionette-peers` times the whole 500-step run step by step.
@@ -57,6 +60,37 @@ fn box_stack_10(c: &mut Criterion) {
     bench_steps(c, "box_stack_10", &mut scene);
 }
 
+/// One supervised frame of the shipped humanoid standing, at `substeps`.
+fn supervised_stance(c: &mut Criterion, substeps: u32) {
+    use marionette::controllers::{ControllerRegistry, SceneFile};
+    let name = format!("supervised_stance_{substeps}");
+    let mut scene = SceneFile::single("humanoid", &["ragdoll", "balance"]);
+    scene.physics.substeps = Some(substeps);
+    let mut sim = match scene.build(&ControllerRegistry::with_builtins()) {
+        Ok(sim) => sim,
+        Err(e) => panic!("{name}: {e}"),
+    };
+    sim.physics.settings.sleeping = false;
+    if let Err(e) = sim.run_for(1.0) {
+        panic!("{name}: setup failed: {e}");
+    }
+    c.bench_function(&name, |b| {
+        b.iter(|| {
+            if let Err(e) = black_box(&mut sim).step() {
+                panic!("{name}: step failed: {e}");
+            }
+        })
+    });
+}
+
+fn supervised_stance_4(c: &mut Criterion) {
+    supervised_stance(c, 4);
+}
+
+fn supervised_stance_12(c: &mut Criterion) {
+    supervised_stance(c, 12);
+}
+
 fn pile160_step(c: &mut Criterion) {
     let mut scene = scenes::pile160(PileVariant::Limp, 4);
     advance(&mut scene, 100, "pile160_step");
@@ -68,7 +102,7 @@ criterion_group!(
     config = Criterion::default()
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3));
-    targets = humanoid_rest, box_stack_10
+    targets = humanoid_rest, box_stack_10, supervised_stance_4, supervised_stance_12
 );
 
 // About 20 ms a step: few samples and a short window keep `cargo bench` to seconds, not minutes.

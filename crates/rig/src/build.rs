@@ -119,7 +119,8 @@ pub struct BuildOptions {
     pub restitution: f32,
     /// When set, scale every mass (and inertia) so that the total is this (kg), e.g. 70.
     pub target_mass: Option<f32>,
-    /// Largest number of vertices of a hull; 32.
+    /// Largest number of vertices of a hull; 64 (32 loses the shipped humanoid's hull fidelity
+    /// test and narrows its feet).
     pub max_hull_vertices: usize,
     /// Smallest thickness of a hull along any principal axis (m); 0.01.
     pub min_thickness: f32,

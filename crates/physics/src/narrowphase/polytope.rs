@@ -23,6 +23,7 @@
 
 use glam::Vec3;
 
+use super::gjk::{SupportMap, gjk_closest};
 use super::{ContactManifold, ContactPoint, MAX_MANIFOLD_POINTS};
 use crate::math::Pose;
 use crate::shape::{ConvexHull, Shape};
@@ -96,6 +97,29 @@ static BOX_EDGES: [([u32; 2], [u32; 2]); 12] = [
 
 /// A triangle's two faces: front (along its normal) and back.
 static TRIANGLE_LOOPS: [[u32; 3]; 2] = [[0, 1, 2], [0, 2, 1]];
+
+/// A polytope placed by a pose, as a GJK support mapping.
+struct Placed<'p, 'a> {
+    poly: &'p Poly<'a>,
+    pose: Pose,
+}
+
+impl SupportMap for Placed<'_, '_> {
+    #[inline]
+    fn support(&self, dir: Vec3) -> Vec3 {
+        let local = self.pose.inverse_transform_vector(dir);
+        self.pose.transform_point(self.poly.support(local).1)
+    }
+    #[inline]
+    fn interior_point(&self) -> Vec3 {
+        let local = match self.poly {
+            Poly::Cuboid(_) => Vec3::ZERO,
+            Poly::Hull(h) => h.centroid(),
+            Poly::Triangle(v, _) => (v[0] + v[1] + v[2]) / 3.0,
+        };
+        self.pose.transform_point(local)
+    }
+}
 
 /// A read-only view of a polytope in its local frame, shared by boxes, hulls and triangles.
 #[derive(Clone, Copy)]
@@ -285,35 +309,6 @@ enum GaussArc {
     HalfCircle { plane: Vec3, toward: Vec3 },
 }
 
-/// The point where the short arc `a-b` crosses the great circle normal to `plane`, as a
-/// positive blend of `a` and `b` (not unit); `None` when the arc does not reach the circle.
-fn arc_crossing(a: Vec3, b: Vec3, plane: Vec3) -> Option<Vec3> {
-    let da = a.dot(plane);
-    let db = b.dot(plane);
-    (da * db < 0.0).then(|| a * db.abs() + b * da.abs())
-}
-
-/// True when the short arc `a-b` crosses `other` on the unit sphere: the arc meets the other
-/// arc's great circle at a point that lies on the other arc.
-fn arcs_cross(a: Vec3, b: Vec3, other: GaussArc) -> bool {
-    match other {
-        GaussArc::Short(c, d) => {
-            let (Some(on_ab), Some(on_cd)) = (
-                arc_crossing(a, b, c.cross(d)),
-                arc_crossing(c, d, a.cross(b)),
-            ) else {
-                return false;
-            };
-            // Both crossings lie on the line where the two great circles meet: the same
-            // point, not antipodes.
-            on_ab.dot(on_cd) > 0.0
-        }
-        GaussArc::HalfCircle { plane, toward } => {
-            arc_crossing(a, b, plane).is_some_and(|x| x.dot(toward) > 0.0)
-        }
-    }
-}
-
 /// The best (largest separation) face of `reference` against `other`.
 #[derive(Clone, Copy)]
 struct FaceAxis {
@@ -362,43 +357,97 @@ struct EdgeAxis {
 fn edge_query(a: &Poly, b: &Poly, b_to_a: &Pose, margin: f32) -> Option<EdgeAxis> {
     let centre_a = a.interior_point();
     let mut best: Option<EdgeAxis> = None;
-    for eb in 0..b.edge_count() {
-        let (qb, arc_b) = b.minkowski_edge(eb, b_to_a);
-        let dir_b = qb[1] - qb[0];
-        for ea in 0..a.edge_count() {
-            let (pa, na) = a.solid_edge(ea);
-            if !arcs_cross(na[0], na[1], arc_b) {
-                continue;
-            }
-            let dir_a = pa[1] - pa[0];
-            let cross = dir_a.cross(dir_b);
-            let len_sq = cross.length_squared();
-            let threshold = PARALLEL_SIN_SQ * dir_a.length_squared() * dir_b.length_squared();
-            if len_sq <= threshold || len_sq.is_nan() {
-                continue;
-            }
-            let mut axis = cross / len_sq.sqrt();
-            // The edge of A supports A along the Minkowski face normal, so orient it outward.
-            if axis.dot(pa[0] - centre_a) < 0.0 {
-                axis = -axis;
-            }
-            let separation = axis.dot(qb[0] - pa[0]);
-            if best.is_none_or(|e| separation > e.separation) {
-                best = Some(EdgeAxis {
-                    separation,
-                    edge_a: ea,
-                    edge_b: eb,
-                    axis,
-                    a: pa,
-                    b: qb,
-                });
-                if separation > margin {
-                    return best;
+    // A's edges are read once per chunk into a stack array (points, direction, the face
+    // normals and their cross product), so the O(E_a E_b) inner loop is only dot products.
+    const CHUNK: usize = 64;
+    let mut edges_a = [EdgeA::default(); CHUNK];
+    let count_a = a.edge_count();
+    let mut first = 0;
+    while first < count_a {
+        let n = (count_a - first).min(CHUNK);
+        for (k, slot) in edges_a[..n].iter_mut().enumerate() {
+            let (pa, na) = a.solid_edge(first + k);
+            let dir = pa[1] - pa[0];
+            *slot = EdgeA {
+                p: pa,
+                dir,
+                dir_len_sq: dir.length_squared(),
+                n: na,
+                n_cross: na[0].cross(na[1]),
+            };
+        }
+        for eb in 0..b.edge_count() {
+            let (qb, arc_b) = b.minkowski_edge(eb, b_to_a);
+            let dir_b = qb[1] - qb[0];
+            let dir_b_len_sq = dir_b.length_squared();
+            let arc_plane = match arc_b {
+                GaussArc::Short(c, d) => c.cross(d),
+                GaussArc::HalfCircle { plane, .. } => plane,
+            };
+            for (k, ea) in edges_a[..n].iter().enumerate() {
+                // The Gauss-map test, its cheapest half first: does A's arc reach B's circle?
+                let da = ea.n[0].dot(arc_plane);
+                let db = ea.n[1].dot(arc_plane);
+                if da * db >= 0.0 {
+                    continue;
+                }
+                let crosses = match arc_b {
+                    GaussArc::Short(c, d) => {
+                        let dc = c.dot(ea.n_cross);
+                        let dd = d.dot(ea.n_cross);
+                        dc * dd < 0.0 && {
+                            let on_ab = ea.n[0] * db.abs() + ea.n[1] * da.abs();
+                            let on_cd = c * dd.abs() + d * dc.abs();
+                            on_ab.dot(on_cd) > 0.0
+                        }
+                    }
+                    GaussArc::HalfCircle { toward, .. } => {
+                        (ea.n[0] * db.abs() + ea.n[1] * da.abs()).dot(toward) > 0.0
+                    }
+                };
+                if !crosses {
+                    continue;
+                }
+                let cross = ea.dir.cross(dir_b);
+                let len_sq = cross.length_squared();
+                let threshold = PARALLEL_SIN_SQ * ea.dir_len_sq * dir_b_len_sq;
+                if len_sq <= threshold || len_sq.is_nan() {
+                    continue;
+                }
+                let mut axis = cross / len_sq.sqrt();
+                // The edge of A supports A along the Minkowski face normal: orient it outward.
+                if axis.dot(ea.p[0] - centre_a) < 0.0 {
+                    axis = -axis;
+                }
+                let separation = axis.dot(qb[0] - ea.p[0]);
+                if best.is_none_or(|e| separation > e.separation) {
+                    best = Some(EdgeAxis {
+                        separation,
+                        edge_a: first + k,
+                        edge_b: eb,
+                        axis,
+                        a: ea.p,
+                        b: qb,
+                    });
+                    if separation > margin {
+                        return best;
+                    }
                 }
             }
         }
+        first += n;
     }
     best
+}
+
+/// One edge of A, prepared for the edge query.
+#[derive(Clone, Copy, Default)]
+struct EdgeA {
+    p: [Vec3; 2],
+    dir: Vec3,
+    dir_len_sq: f32,
+    n: [Vec3; 2],
+    n_cross: Vec3,
 }
 
 /// SAT and manifold for two polytopes; `b` may be a triangle (`a` never is).
@@ -416,6 +465,23 @@ fn collide_polys(
     }
     let b_to_a = pose_a.inverse().mul_pose(pose_b);
     let a_to_b = b_to_a.inverse();
+
+    // GJK first: most candidate pairs are farther apart than the margin, which GJK proves in
+    // a few support scans, while SAT's edge query costs O(E_a E_b) (a pair of 64-vertex
+    // hulls: ~45 us). Pairs it proves apart could not touch within the step.
+    let gap = gjk_closest(
+        &Placed {
+            poly: a,
+            pose: Pose::IDENTITY,
+        },
+        &Placed {
+            poly: b,
+            pose: b_to_a,
+        },
+    );
+    if !gap.overlapping && gap.distance > margin {
+        return false;
+    }
 
     let face_a = face_query(a, b, &b_to_a, margin);
     if face_a.separation > margin || face_a.separation.is_nan() {
