@@ -249,17 +249,23 @@ impl ContactConstraint {
             b.apply_angular_impulse(new - old);
         }
 
+        // Each point's relative displacement within the step, for the biased rows. Impulses
+        // change velocities only, so it holds for both loops below.
+        let mut offsets = [Vec3::ZERO; 4];
+        for (o, p) in offsets.iter_mut().zip(&self.points[..count]) {
+            let ra = a.rotation * p.body_anchor_a;
+            let rb = b.rotation * p.body_anchor_b;
+            *o = (b.delta_position - a.delta_position) + (rb - ra);
+        }
+
         // Friction first: non-penetration, solved last, has the final word.
         let (t1, t2) = (self.tangents[0], self.tangents[1]);
-        for p in &mut self.points[..count] {
+        for (p, &d) in self.points[..count].iter_mut().zip(&offsets) {
             let dv = b.point_velocity(p.anchor_b) - a.point_velocity(p.anchor_a);
             let limit = self.friction * p.normal_impulse;
             let old = p.tangent_impulse;
             // Biased: pull the static-friction anchors together, softly; relaxed: rigid.
             let (bias, mass_scale, impulse_scale) = if use_bias && p.normal_impulse > 0.0 {
-                let ra = a.rotation * p.body_anchor_a;
-                let rb = b.rotation * p.body_anchor_b;
-                let d = (b.delta_position - a.delta_position) + (rb - ra);
                 let rate = self.softness.bias_rate;
                 (
                     [
@@ -292,11 +298,8 @@ impl ContactConstraint {
             b.apply_impulse(impulse, p.anchor_b);
         }
 
-        for p in &mut self.points[..count] {
+        for (p, &d) in self.points[..count].iter_mut().zip(&offsets) {
             // Current separation from the bodies' motion within the step.
-            let ra = a.rotation * p.body_anchor_a;
-            let rb = b.rotation * p.body_anchor_b;
-            let d = (b.delta_position - a.delta_position) + (rb - ra);
             let s = n.dot(d) + p.base_separation;
             let (bias, mass_scale, impulse_scale) = if s > 0.0 {
                 // Speculative: allow closing exactly the gap in this substep.
