@@ -134,6 +134,77 @@ impl Character {
         Character::from_ragdoll(name, world, settings, ragdoll, facing_yaw)
     }
 
+    /// Puts the character in frame `time` (s) of animation `clip` of `model` (the model the
+    /// settings were built from), turned by its facing about +Y over its current position,
+    /// with its lowest point on the floor at `floor_y`, at rest; then refreshes the contacts.
+    ///
+    /// Errors: no animation of that name, a pose the rig refuses, a non-finite time.
+    pub fn place_in_animation(
+        &self,
+        world: &mut hecs::World,
+        physics: &mut PhysicsContext,
+        settings: &RagdollSettings,
+        model: &marionette_rig::SkinnedModel,
+        clip: &str,
+        time: f32,
+        floor_y: f32,
+    ) -> Result<(), ControllerError> {
+        if !time.is_finite() {
+            return Err(ControllerError::config(format!(
+                "the pose time {time} s is not finite"
+            )));
+        }
+        let index = model
+            .animations
+            .iter()
+            .position(|a| a.name == clip)
+            .ok_or_else(|| {
+                let names: Vec<&str> = model.animations.iter().map(|a| a.name.as_str()).collect();
+                ControllerError::config(format!(
+                    "the model has no animation '{clip}' (it has: {})",
+                    names.join(", ")
+                ))
+            })?;
+        let root = *world
+            .get::<&Pose>(self.bodies[0])
+            .map_err(|_| ControllerError::MissingEntity(self.part_names[0].clone()))?;
+        let bone_to_model = marionette_rig::animation::pose_at(model, index, time);
+        let facing = Quat::from_rotation_y(self.facing_yaw);
+        let placement = Pose::new(Vec3::new(root.position.x, 0.0, root.position.z), facing);
+        marionette_rig::ragdoll::place_in_pose(
+            world,
+            &self.ragdoll,
+            settings,
+            &bone_to_model,
+            &placement,
+        )?;
+        // Lower (or raise) the whole body onto the floor.
+        let mut lowest = f32::INFINITY;
+        for &e in &self.bodies {
+            let (Ok(c), Ok(p)) = (
+                world.get::<&marionette_physics::Collider>(e),
+                world.get::<&Pose>(e),
+            ) else {
+                continue;
+            };
+            let pose = p.mul_pose(&c.local_pose);
+            if let marionette_physics::Shape::ConvexHull(h) = &c.shape {
+                for &v in h.vertices() {
+                    lowest = lowest.min(pose.transform_point(v).y);
+                }
+            }
+        }
+        if lowest.is_finite() {
+            for &e in &self.bodies {
+                if let Ok(mut p) = world.get::<&mut Pose>(e) {
+                    p.position.y += floor_y - lowest;
+                }
+            }
+        }
+        physics.detect_contacts(world)?;
+        Ok(())
+    }
+
     /// Wraps a ragdoll already spawned from `settings`.
     ///
     /// Errors: an entity of the ragdoll is missing from `world`, or the ragdoll does not match

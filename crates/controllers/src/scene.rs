@@ -20,6 +20,7 @@
 //! model = "humanoid"            # the shipped humanoid, or a .glb/.gltf path
 //! position = [0.0, 0.0]         # x, z on the floor
 //! facing_deg = 0.0              # about +Y, counter-clockwise seen from above; 0 faces +Z
+//! pose = { animation = "range_of_motion", time = 1.5 }   # optional; default: the bind pose
 //! goal = "stand"                # stand | lie_still
 //! [[character.controllers]]
 //! name = "ragdoll"              # the first listed is the default (the supervisor's fallback)
@@ -183,6 +184,8 @@ pub struct CharacterSection {
     /// Facing, degrees about +Y counter-clockwise seen from above; 0 faces +Z.
     #[serde(default)]
     pub facing_deg: f32,
+    /// A frame of one of the model's animations to start in (default: the bind pose).
+    pub pose: Option<PoseSection>,
     /// The goal: `stand` (default) or `lie_still`.
     #[serde(default = "default_goal")]
     pub goal: String,
@@ -196,6 +199,17 @@ pub struct CharacterSection {
 
 fn default_goal() -> String {
     "stand".to_owned()
+}
+
+/// A character's `pose`: a frame of one of its model's animations.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSection {
+    /// The animation's name.
+    pub animation: String,
+    /// Time in the animation (s).
+    #[serde(default)]
+    pub time: f32,
 }
 
 /// One `[[character.controllers]]` entry.
@@ -234,27 +248,38 @@ pub fn parse_goal(name: &str) -> Result<Goal, ControllerError> {
     }
 }
 
-/// Loads a model by name: `humanoid` for the shipped one, or a `.glb` / `.gltf` path with
-/// optional limits and properties files.
+/// Loads a model by name: `humanoid` for the shipped one (with its limits and properties
+/// files), or a `.glb` / `.gltf` path with optional limits and properties files. Returns the
+/// skinned model (for its animations) and its ragdoll.
 pub fn load_model(
     model: &str,
     limits: Option<&Path>,
     properties: Option<&Path>,
-) -> Result<RagdollSettings, ControllerError> {
-    if model == "humanoid" {
-        return Ok(marionette_rig::humanoid::load_humanoid()?);
-    }
-    let path = Path::new(model);
-    let skinned = load_gltf(path, &GltfOptions::default())?;
+) -> Result<(marionette_rig::SkinnedModel, RagdollSettings), ControllerError> {
+    use marionette_rig::humanoid;
+    let (path, limits, properties) = if model == "humanoid" {
+        (
+            humanoid::humanoid_model_path(),
+            Some(humanoid::humanoid_limits_path()),
+            Some(humanoid::humanoid_properties_path()),
+        )
+    } else {
+        (
+            PathBuf::from(model),
+            limits.map(Path::to_path_buf),
+            properties.map(Path::to_path_buf),
+        )
+    };
+    let skinned = load_gltf(&path, &GltfOptions::default())?;
     let mut options = marionette_rig::build::BuildOptions::default();
-    if let Some(p) = properties {
+    if let Some(p) = &properties {
         PropertiesFile::load(p)?.apply_to(&mut options);
     }
     let mut settings = marionette_rig::build::build_ragdoll(&skinned, &options)?;
-    if let Some(l) = limits {
+    if let Some(l) = &limits {
         LimitsFile::load(l)?.apply(&mut settings)?;
     }
-    Ok(settings)
+    Ok((skinned, settings))
 }
 
 impl SceneFile {
@@ -291,6 +316,7 @@ impl SceneFile {
                 properties: None,
                 position: [0.0, 0.0],
                 facing_deg: 0.0,
+                pose: None,
                 goal: default_goal(),
                 controllers: controllers
                     .iter()
@@ -364,7 +390,7 @@ impl SceneFile {
             } else {
                 self.resolve(Path::new(&c.model)).display().to_string()
             };
-            let settings = load_model(&model, limits.as_deref(), properties.as_deref())?;
+            let (skinned, settings) = load_model(&model, limits.as_deref(), properties.as_deref())?;
             let character = Character::spawn_standing(
                 &name,
                 &mut sim.world,
@@ -374,6 +400,17 @@ impl SceneFile {
                 Vec2::from_array(c.position),
                 c.facing_deg.to_radians(),
             )?;
+            if let Some(pose) = &c.pose {
+                character.place_in_animation(
+                    &mut sim.world,
+                    &mut sim.physics,
+                    &settings,
+                    &skinned,
+                    &pose.animation,
+                    pose.time,
+                    floor_y,
+                )?;
+            }
             let mut iter = built.into_iter();
             let (default, default_weight) = iter.next().ok_or_else(|| {
                 ControllerError::config(format!("character '{name}' has no controller"))

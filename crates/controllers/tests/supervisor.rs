@@ -407,3 +407,56 @@ fn the_shipped_scene_builds_and_stands() {
     assert_eq!(sup.active_name(), "balance");
     assert!(sup.state().com.y > 0.95);
 }
+
+/// A character can start in a frame of its model's animation, on the floor; an animation
+/// the model lacks is a clear error.
+#[test]
+fn a_scene_character_starts_in_an_animation_pose() {
+    let text = |anim: &str| {
+        format!(
+            "[floor]\n[[character]]\nmodel = \"humanoid\"\ncontrollers = [{{ name = \"ragdoll\" }}]\n\
+             pose = {{ animation = \"{anim}\", time = 2.0 }}\n"
+        )
+    };
+    let registry = ControllerRegistry::with_builtins();
+    let path = std::path::Path::new("pose.toml");
+    let bind = SceneFile::single("humanoid", &["ragdoll"])
+        .build(&registry)
+        .unwrap();
+    let posed = SceneFile::from_toml_str(&text("range_of_motion"), path)
+        .unwrap()
+        .build(&registry)
+        .unwrap();
+    let poses = |sim: &marionette_controllers::Simulation| -> Vec<marionette_physics::Pose> {
+        let sup = sim.supervisor(0).unwrap();
+        sup.character()
+            .bodies
+            .iter()
+            .map(|&e| *sim.world.get::<&marionette_physics::Pose>(e).unwrap())
+            .collect()
+    };
+    let (a, b) = (poses(&bind), poses(&posed));
+    let moved = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| p.rotation.angle_between(q.rotation))
+        .fold(0.0f32, f32::max);
+    assert!(
+        moved > 0.2,
+        "the animation frame did not change the pose ({moved} rad)"
+    );
+    // On the floor: the contacts see the lowest body touching it.
+    assert!(posed.physics.contacts().iter().any(|c| {
+        c.manifold
+            .points()
+            .iter()
+            .any(|p| p.separation.abs() < 0.003)
+    }));
+    let err = SceneFile::from_toml_str(&text("moonwalk"), path)
+        .unwrap()
+        .build(&registry)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("no animation 'moonwalk'"), "{err}");
+    assert!(err.to_string().contains("range_of_motion"), "{err}");
+}
