@@ -134,7 +134,7 @@ impl Character {
         Character::from_ragdoll(name, world, settings, ragdoll, facing_yaw)
     }
 
-    /// Puts the character in frame `time` (s) of animation `clip` of `model` (the model the
+    /// Puts the character in frame `(clip, time)` (animation name, s) of `model` (the model the
     /// settings were built from), turned by its facing about +Y over its current position,
     /// with its lowest point on the floor at `floor_y`, at rest; then refreshes the contacts.
     ///
@@ -145,8 +145,7 @@ impl Character {
         physics: &mut PhysicsContext,
         settings: &RagdollSettings,
         model: &marionette_rig::SkinnedModel,
-        clip: &str,
-        time: f32,
+        (clip, time): (&str, f32),
         floor_y: f32,
     ) -> Result<(), ControllerError> {
         if !time.is_finite() {

@@ -406,8 +406,7 @@ impl SceneFile {
                     &mut sim.physics,
                     &settings,
                     &skinned,
-                    &pose.animation,
-                    pose.time,
+                    (&pose.animation, pose.time),
                     floor_y,
                 )?;
             }
