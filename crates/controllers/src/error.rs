@@ -46,7 +46,7 @@ pub enum ControllerError {
     /// A scene file could not be read or parsed.
     #[error("scene '{path}': {message}")]
     Scene {
-        /// The file (or "<string>").
+        /// The file (or a description of where the text came from).
         path: String,
         /// What is wrong.
         message: String,

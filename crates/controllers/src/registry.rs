@@ -1,5 +1,5 @@
 //! The controller registry: names to factories, so that a crate implementing
-//! [`Controller`](crate::Controller) adds controllers without touching this one (the
+//! [`Controller`] adds controllers without touching this one (the
 //! thesis's plug-ins). Scene files and the command line name controllers; the registry
 //! builds them from their parameter tables.
 

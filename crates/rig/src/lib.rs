@@ -6,7 +6,7 @@
 //!
 //! The pipeline: load ([`gltf_loader`], [`obj_loader`]) a [`SkinnedModel`] -> build
 //! ([`build`]) a serializable [`RagdollSettings`] (parts, hulls, masses, joints, limits) ->
-//! spawn it into a `hecs::World` as a [`Ragdoll`]. [`limits`] reads and writes the limits file,
+//! spawn it into a `hecs::World` as a [`ragdoll::Ragdoll`]. [`limits`] reads and writes the limits file,
 //! [`names`] maps bone names to the canonical ones.
 #![deny(missing_docs)]
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
