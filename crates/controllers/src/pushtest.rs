@@ -265,6 +265,22 @@ fn max_in_window(times: &[f32], window: f32) -> usize {
 
 /// Runs the push test on the first character of `scene`.
 ///
+/// ```no_run
+/// use marionette_controllers::{ControllerRegistry, PushTestOptions, SceneFile, run_push_test};
+///
+/// let scene = SceneFile::single("humanoid", &["ragdoll", "balance"]);
+/// let report = run_push_test(
+///     &scene,
+///     &ControllerRegistry::with_builtins(),
+///     &PushTestOptions::default(),
+///     |p| eprintln!("direction {} trial {}: {} N s", p.direction, p.trials, p.impulse_ns),
+/// )
+/// .unwrap();
+/// for d in &report.directions {
+///     println!("{} deg: {} N s of {} N s", d.direction_deg, d.max_impulse_ns, d.bound_ns);
+/// }
+/// ```
+///
 /// Errors: the scene does not build, has no character, lacks the pushed body; the
 /// character does not stand quietly on the standing controller after settling; options
 /// out of range.

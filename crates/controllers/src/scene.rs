@@ -284,6 +284,20 @@ pub fn load_model(
 
 impl SceneFile {
     /// Parses scene text; `path` names it in errors and relative paths start at its folder.
+    ///
+    /// ```
+    /// use marionette_controllers::{ControllerRegistry, SceneFile};
+    ///
+    /// let text = r#"
+    /// [floor]
+    /// [[character]]
+    /// model = "humanoid"
+    /// facing_deg = 90.0
+    /// "#;
+    /// let scene = SceneFile::from_toml_str(text, "scene.toml".as_ref()).unwrap();
+    /// let sim = scene.build(&ControllerRegistry::with_builtins()).unwrap();
+    /// assert_eq!(sim.supervisor(0).unwrap().names(), ["ragdoll", "balance"]);
+    /// ```
     pub fn from_toml_str(text: &str, path: &Path) -> Result<SceneFile, ControllerError> {
         let mut scene: SceneFile =
             toml::from_str(text).map_err(|e| scene_error(path, e.to_string()))?;

@@ -112,6 +112,19 @@ impl FromStr for Push {
 }
 
 /// A world with supervised characters, stepped frame by frame.
+///
+/// ```
+/// use marionette_controllers::{ControllerRegistry, SceneFile};
+///
+/// let mut sim = SceneFile::single("humanoid", &["ragdoll", "balance"])
+///     .build(&ControllerRegistry::with_builtins())
+///     .unwrap();
+/// sim.add_push(0, "0.5:pelvis:180:8:0.2".parse().unwrap()).unwrap(); // 8 N s from the front
+/// sim.run_for(1.0).unwrap();
+/// let supervisor = sim.supervisor(0).unwrap();
+/// assert_eq!(supervisor.active_name(), "balance");
+/// assert!(supervisor.state().com.y > 0.9);
+/// ```
 pub struct Simulation {
     /// The ECS world.
     pub world: hecs::World,
