@@ -460,3 +460,51 @@ fn a_scene_character_starts_in_an_animation_pose() {
     assert!(err.to_string().contains("no animation 'moonwalk'"), "{err}");
     assert!(err.to_string().contains("range_of_motion"), "{err}");
 }
+
+/// A character without feet (its foot bones named otherwise): balance never bids, the ragdoll
+/// keeps it, nothing panics, and the push test says why it cannot run.
+#[test]
+fn a_character_without_feet_stays_with_the_ragdoll() {
+    let mut settings = marionette_rig::humanoid::load_humanoid().unwrap();
+    for part in &mut settings.parts {
+        if part.name.starts_with("foot") {
+            part.name = part.name.replace("foot", "paw");
+        }
+    }
+    let mut sim = marionette_controllers::Simulation::new(
+        marionette_controllers::character_settings(),
+        1.0 / 60.0,
+    )
+    .unwrap();
+    sim.world.spawn((
+        marionette_physics::RigidBody::fixed(),
+        marionette_physics::Pose::IDENTITY,
+        marionette_physics::Velocity::default(),
+        marionette_physics::Collider::new(marionette_physics::Shape::plane(Vec3::Y)),
+    ));
+    let character = marionette_controllers::Character::spawn_standing(
+        "footless",
+        &mut sim.world,
+        &mut sim.physics,
+        &settings,
+        0.0,
+        glam::Vec2::ZERO,
+        0.0,
+    )
+    .unwrap();
+    assert!(character.feet.is_empty());
+    let mut sup = marionette_controllers::Supervisor::new(
+        character,
+        Box::new(marionette_controllers::RagdollController),
+    );
+    sup.add(Box::new(BalanceController::default()), 1.0)
+        .unwrap();
+    sim.add_character(sup);
+    sim.run_for(2.0).unwrap();
+    let sup = sim.supervisor(0).unwrap();
+    assert_eq!(sup.active_name(), "ragdoll");
+    assert!(sup.timeline().switches.is_empty());
+    assert!(sup.state().support.is_empty());
+    assert!(sup.timeline().rounds.iter().all(|r| r.bids[1].bid == 0.0));
+    assert!(sim.is_finite());
+}
