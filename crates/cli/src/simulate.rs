@@ -91,6 +91,25 @@ struct Summary {
     wall_s: f32,
 }
 
+fn round_out(r: &marionette_controllers::BiddingRound) -> SwitchOut {
+    SwitchOut {
+        time_s: r.time,
+        from: r.previous.clone(),
+        to: r.winner.clone(),
+        reason: format!("{:?}", r.reason),
+        bids: r
+            .bids
+            .iter()
+            .map(|b| BidOut {
+                controller: b.controller.clone(),
+                bid: b.bid,
+                weight: b.weight,
+                effective: b.effective,
+            })
+            .collect(),
+    }
+}
+
 struct Track {
     start: Vec3,
     last: Vec3,
@@ -191,48 +210,10 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
             fell: t.touch.is_some() || s.com.y < 0.5 * t.start.y,
             first_ground_touch_s: t.touch,
             final_controller: sup.active_name().to_owned(),
-            switches: timeline
-                .switches
-                .iter()
-                .map(|r| SwitchOut {
-                    time_s: r.time,
-                    from: r.previous.clone(),
-                    to: r.winner.clone(),
-                    reason: format!("{:?}", r.reason),
-                    bids: r
-                        .bids
-                        .iter()
-                        .map(|b| BidOut {
-                            controller: b.controller.clone(),
-                            bid: b.bid,
-                            weight: b.weight,
-                            effective: b.effective,
-                        })
-                        .collect(),
-                })
-                .collect(),
-            timeline: args.timeline.then(|| {
-                timeline
-                    .rounds
-                    .iter()
-                    .map(|r| SwitchOut {
-                        time_s: r.time,
-                        from: r.previous.clone(),
-                        to: r.winner.clone(),
-                        reason: format!("{:?}", r.reason),
-                        bids: r
-                            .bids
-                            .iter()
-                            .map(|b| BidOut {
-                                controller: b.controller.clone(),
-                                bid: b.bid,
-                                weight: b.weight,
-                                effective: b.effective,
-                            })
-                            .collect(),
-                    })
-                    .collect()
-            }),
+            switches: timeline.switches.iter().map(round_out).collect(),
+            timeline: args
+                .timeline
+                .then(|| timeline.rounds.iter().map(round_out).collect()),
             bidding_rounds: timeline.total_rounds,
             max_switches_in_1s: timeline.max_switches_in(1.0),
             com: ComPath {

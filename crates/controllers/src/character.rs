@@ -186,11 +186,8 @@ impl Character {
             ) else {
                 continue;
             };
-            let pose = p.mul_pose(&c.local_pose);
-            if let marionette_physics::Shape::ConvexHull(h) = &c.shape {
-                for &v in h.vertices() {
-                    lowest = lowest.min(pose.transform_point(v).y);
-                }
+            for v in crate::state::collider_vertices(&c) {
+                lowest = lowest.min(p.transform_point(v).y);
             }
         }
         if lowest.is_finite() {
@@ -340,28 +337,13 @@ impl Character {
 /// The vertices of a body's polytope collider within 3 mm of its lowest (world Y), in the
 /// body's frame.
 fn sole_of(world: &hecs::World, body: hecs::Entity) -> Vec<Vec3> {
-    use marionette_physics::{Collider, Shape};
-    let (Ok(collider), Ok(pose)) = (world.get::<&Collider>(body), world.get::<&Pose>(body)) else {
+    let (Ok(collider), Ok(pose)) = (
+        world.get::<&marionette_physics::Collider>(body),
+        world.get::<&Pose>(body),
+    ) else {
         return Vec::new();
     };
-    let local: Vec<Vec3> = match &collider.shape {
-        Shape::ConvexHull(hull) => hull.vertices().to_vec(),
-        Shape::Cuboid { half_extents } => (0..8)
-            .map(|i| {
-                *half_extents
-                    * Vec3::new(
-                        if i & 1 == 0 { -1.0 } else { 1.0 },
-                        if i & 2 == 0 { -1.0 } else { 1.0 },
-                        if i & 4 == 0 { -1.0 } else { 1.0 },
-                    )
-            })
-            .collect(),
-        _ => return Vec::new(),
-    };
-    let in_body: Vec<Vec3> = local
-        .iter()
-        .map(|&v| collider.local_pose.transform_point(v))
-        .collect();
+    let in_body = crate::state::collider_vertices(&collider);
     let lowest = in_body
         .iter()
         .map(|&v| pose.transform_point(v).y)

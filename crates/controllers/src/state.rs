@@ -182,19 +182,11 @@ impl SupportPolygon {
     }
 }
 
-/// World vertices of a body's polytope collider (hull or box); empty for round shapes, whose
-/// manifold points already are their contact patch.
-fn foot_vertices(world: &hecs::World, body: hecs::Entity) -> Vec<Vec3> {
-    let (Ok(collider), Ok(pose)) = (world.get::<&Collider>(body), world.get::<&Pose>(body)) else {
-        return Vec::new();
-    };
-    let pose = pose.mul_pose(&collider.local_pose);
-    match &collider.shape {
-        Shape::ConvexHull(hull) => hull
-            .vertices()
-            .iter()
-            .map(|&v| pose.transform_point(v))
-            .collect(),
+/// The vertices of a polytope collider (hull or box) in its body's frame; empty for round
+/// shapes, whose manifold points already are their contact patch.
+pub(crate) fn collider_vertices(collider: &Collider) -> Vec<Vec3> {
+    let local: Vec<Vec3> = match &collider.shape {
+        Shape::ConvexHull(hull) => hull.vertices().to_vec(),
         Shape::Cuboid { half_extents } => (0..8)
             .map(|i| {
                 let sign = Vec3::new(
@@ -202,11 +194,26 @@ fn foot_vertices(world: &hecs::World, body: hecs::Entity) -> Vec<Vec3> {
                     if i & 2 == 0 { -1.0 } else { 1.0 },
                     if i & 4 == 0 { -1.0 } else { 1.0 },
                 );
-                pose.transform_point(*half_extents * sign)
+                *half_extents * sign
             })
             .collect(),
         _ => Vec::new(),
-    }
+    };
+    local
+        .into_iter()
+        .map(|v| collider.local_pose.transform_point(v))
+        .collect()
+}
+
+/// World vertices of a body's polytope collider.
+fn foot_vertices(world: &hecs::World, body: hecs::Entity) -> Vec<Vec3> {
+    let (Ok(collider), Ok(pose)) = (world.get::<&Collider>(body), world.get::<&Pose>(body)) else {
+        return Vec::new();
+    };
+    collider_vertices(&collider)
+        .into_iter()
+        .map(|v| pose.transform_point(v))
+        .collect()
 }
 
 fn segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f32 {
@@ -267,12 +274,13 @@ pub struct CharacterState {
     pub com_acceleration: Vec3,
     /// `com_acceleration` low-passed with [`ACCELERATION_FILTER_S`].
     pub com_acceleration_filtered: Vec3,
-    /// Total contact force from the scenery on the character in the last substep (N).
+    /// Mean contact force from the scenery on the character over the last step (N): the
+    /// impulses it transmitted in all substeps over the step.
     pub ground_reaction_force: Vec3,
     /// The support polygon (foot contacts carrying load).
     pub support: SupportPolygon,
     /// Centre of pressure of the last step (world XZ): the foot contact points weighted by
-    /// their normal impulses; `None` when the feet carried nothing.
+    /// the normal impulses they transmitted; `None` when the feet carried nothing.
     pub centre_of_pressure: Option<Vec2>,
     /// Parts other than the feet touching something outside the character.
     pub non_foot_contacts: Vec<usize>,
@@ -418,7 +426,7 @@ impl CharacterState {
             let mut loaded = false;
             for (k, p) in m.points().iter().enumerate() {
                 let imp = contact.impulses[k];
-                impulse += (m.normal * imp.normal + imp.friction) * sign;
+                impulse += (m.normal * imp.step_normal + imp.step_friction) * sign;
                 if imp.normal > 0.0 || p.separation < SUPPORT_CONTACT_DISTANCE {
                     loaded = true;
                     if let Some(f) = character.feet.iter().position(|&f| f == part) {
@@ -431,8 +439,8 @@ impl CharacterState {
                         g.0 += up;
                         g.1 += p.point - up * (0.5 * p.separation);
                         g.2 += 1;
-                        cop_sum += Vec2::new(p.point.x, p.point.z) * imp.normal.max(0.0);
-                        cop_weight += imp.normal.max(0.0);
+                        cop_sum += Vec2::new(p.point.x, p.point.z) * imp.step_normal.max(0.0);
+                        cop_weight += imp.step_normal.max(0.0);
                         heights += p.point.y;
                     }
                 }
@@ -444,9 +452,8 @@ impl CharacterState {
         }
         self.non_foot_contacts.sort_unstable();
         self.centre_of_pressure = (cop_weight > 0.0).then(|| cop_sum / cop_weight);
-        // Stored impulses are those of the step's last substep.
-        let h = dt / physics.settings.substeps.max(1) as f32;
-        self.ground_reaction_force = if h > 0.0 { impulse / h } else { Vec3::ZERO };
+        // The impulses transmitted over the whole last step, over its length.
+        self.ground_reaction_force = if dt > 0.0 { impulse / dt } else { Vec3::ZERO };
         // The contact patch of a foot is every vertex of its shape within
         // SUPPORT_CONTACT_DISTANCE of the ground under it: the manifold keeps at most four
         // points, which may miss the heel or the toe the foot stands on.

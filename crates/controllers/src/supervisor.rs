@@ -454,41 +454,31 @@ impl Supervisor {
 
         // Step the active controller; an error is its failure.
         let active = self.active;
-        let result = {
-            let name = self.slots[active].controller.name().to_owned();
-            let mut ctx = ControlContext::new(
-                world,
-                physics,
-                &self.character,
-                &self.state,
-                &self.goal,
-                &name,
-            );
-            let result = self.slots[active].controller.step(&mut ctx, dt);
+        let (result, applied) = self.with_controller(world, physics, active, |c, ctx| {
+            let result = c.step(ctx, dt);
             if result.is_err() {
                 // Nothing a failing step did may act.
                 ctx.undo_forces();
-            } else {
-                self.last_applied = ctx.take_applied();
             }
-            result
-        };
+            (result, ctx.take_applied())
+        });
+        self.last_applied = applied;
         if let Err(e) = result {
             let message = e.to_string();
             self.errors.push(message.clone());
             self.record_failure(active, now);
             self.round(world, physics, RoundReason::ControllerError(message))?;
             if self.active != active {
-                let name = self.slots[self.active].controller.name().to_owned();
-                let mut ctx = ControlContext::new(
-                    world,
-                    physics,
-                    &self.character,
-                    &self.state,
-                    &self.goal,
-                    &name,
-                );
-                if let Err(e) = self.slots[self.active].controller.step(&mut ctx, dt) {
+                let fallback = self.active;
+                let (result, applied) = self.with_controller(world, physics, fallback, |c, ctx| {
+                    let result = c.step(ctx, dt);
+                    if result.is_err() {
+                        ctx.undo_forces();
+                    }
+                    (result, ctx.take_applied())
+                });
+                self.last_applied = applied;
+                if let Err(e) = result {
                     self.errors.push(e.to_string());
                 }
             }
@@ -510,6 +500,28 @@ impl Supervisor {
             &self.goal,
             self.slots[slot].controller.name(),
         )
+    }
+
+    /// Runs `f` on controller `slot` with its context (the borrow split the trait's mutable
+    /// methods need).
+    fn with_controller<R>(
+        &mut self,
+        world: &mut hecs::World,
+        physics: &PhysicsContext,
+        slot: usize,
+        f: impl FnOnce(&mut dyn Controller, &mut ControlContext) -> R,
+    ) -> R {
+        let Supervisor {
+            slots,
+            character,
+            state,
+            goal,
+            ..
+        } = self;
+        let controller = slots[slot].controller.as_mut();
+        let name = controller.name().to_owned();
+        let mut ctx = ControlContext::new(world, physics, character, state, goal, &name);
+        f(controller, &mut ctx)
     }
 
     fn record_failure(&mut self, slot: usize, now: f32) {
@@ -615,18 +627,7 @@ impl Supervisor {
             held.push((drives != self.character.baseline_drives[j]).then_some(drives));
         }
         let forces = std::mem::take(&mut self.last_applied);
-        {
-            let name = self.slots[from].controller.name().to_owned();
-            let mut ctx = ControlContext::new(
-                world,
-                physics,
-                &self.character,
-                &self.state,
-                &self.goal,
-                &name,
-            );
-            self.slots[from].controller.deactivate(&mut ctx);
-        }
+        self.with_controller(world, physics, from, |c, ctx| c.deactivate(ctx));
         let leftover = self.restore_baseline(world)?;
         // A previous blend still running ends here: the new one replaces it.
         self.blend = (self.config.blend_s > 0.0).then(|| Blend {
@@ -636,34 +637,12 @@ impl Supervisor {
             forces,
         });
         self.active = to;
-        let result = {
-            let name = self.slots[to].controller.name().to_owned();
-            let mut ctx = ControlContext::new(
-                world,
-                physics,
-                &self.character,
-                &self.state,
-                &self.goal,
-                &name,
-            );
-            self.slots[to].controller.activate(&mut ctx)
-        };
+        let result = self.with_controller(world, physics, to, |c, ctx| c.activate(ctx));
         if let Err(e) = result {
             // A failed activation: undo what it did and fall back to the default.
             self.errors.push(e.to_string());
             self.record_failure(to, self.state.time);
-            {
-                let name = self.slots[to].controller.name().to_owned();
-                let mut ctx = ControlContext::new(
-                    world,
-                    physics,
-                    &self.character,
-                    &self.state,
-                    &self.goal,
-                    &name,
-                );
-                self.slots[to].controller.deactivate(&mut ctx);
-            }
+            self.with_controller(world, physics, to, |c, ctx| c.deactivate(ctx));
             self.restore_baseline(world)?;
             self.active = self.default;
         }

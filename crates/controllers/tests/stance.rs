@@ -66,18 +66,26 @@ fn sixty_seconds_of_quiet_stance() {
 fn state_in_quiet_stance_obeys_newton() {
     let mut sim = humanoid(&["ragdoll", "balance"]);
     sim.run_for(3.0).unwrap();
+    // Newton over a second of quiet stance: the mean ground reaction is m (g + mean a), and
+    // the mean acceleration is the change of the COM velocity over the second (~0). Each
+    // frame's reaction is one substep's, so single frames scatter by the sway's acceleration
+    // (up to 0.3 m/s^2, 3 % of g); the mean may not.
+    let v0 = sim.supervisor(0).unwrap().state().com_velocity;
+    let mut grf_sum = glam::Vec3::ZERO;
+    let frames = 60;
+    for _ in 0..frames {
+        sim.step().unwrap();
+        grf_sum += sim.supervisor(0).unwrap().state().ground_reaction_force;
+    }
     let sup = sim.supervisor(0).unwrap();
     let s = sup.state();
+    let mean_a = (s.com_velocity - v0) / (frames as f32 * sim.dt);
+    let expected = s.mass * (mean_a + glam::Vec3::new(0.0, 9.81, 0.0));
+    let grf = grf_sum / frames as f32;
     let weight = s.mass * 9.81;
-    // Ground reaction within 3 % of the weight (the body is at rest: a = 0).
-    let grf = s.ground_reaction_force;
     assert!(
-        (grf.y - weight).abs() < 0.03 * weight,
-        "ground reaction {grf} vs weight {weight}"
-    );
-    assert!(
-        grf.x.abs() + grf.z.abs() < 0.03 * weight,
-        "horizontal ground force {grf}"
+        (grf - expected).length() < 0.015 * weight,
+        "mean ground reaction {grf} vs m (g + a) {expected}"
     );
     assert!(s.com_acceleration_filtered.length() < 0.3);
     assert!(s.feet_on_ground.iter().all(|&f| f));

@@ -86,10 +86,15 @@ impl StageTimings {
 /// Impulses of one contact point, kept across steps.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PointImpulse {
-    /// Normal impulse of the last step (N s).
+    /// Accumulated normal impulse of the last substep (N s): the warm start of the next step.
     pub normal: f32,
-    /// Friction impulse of the last step, world vector (N s).
+    /// Accumulated friction impulse of the last substep, world vector (N s).
     pub friction: Vec3,
+    /// Normal impulse transmitted over the whole last step, all substeps (N s): divided by the
+    /// step, the mean contact force.
+    pub step_normal: f32,
+    /// Friction impulse transmitted over the whole last step, world (N s).
+    pub step_friction: Vec3,
     /// Static-friction anchor: where the point stuck, on A and on B, each relative to its
     /// body's centre of mass in body axes (m). While the point sticks, friction pulls the two
     /// anchors back together, so that a resting foot does not creep; it is reset where the
@@ -787,6 +792,8 @@ impl PhysicsContext {
                     PointImpulse {
                         normal,
                         friction,
+                        step_normal: c.points[k].step_normal_impulse,
+                        step_friction: c.points[k].step_friction_impulse,
                         anchor: c.next_anchor(k),
                     }
                 } else {

@@ -480,3 +480,42 @@ fn detect_contacts_moves_nothing() {
     assert_eq!(velocity(&world, b), Velocity::default());
     assert_eq!(ctx.step_count(), 0);
 }
+
+/// The impulse a contact transmits over a whole step (all substeps) carries a resting body's
+/// weight exactly: summed over the points and divided by the step it is m g, while one
+/// substep's accumulated impulse is a fraction of it.
+#[test]
+fn step_impulses_carry_the_weight_of_a_resting_box() {
+    let mut world = hecs::World::new();
+    world.spawn((
+        RigidBody::fixed(),
+        Pose::IDENTITY,
+        Velocity::default(),
+        Collider::new(Shape::plane(Vec3::Y)),
+    ));
+    let b = dynamic_collider(
+        &mut world,
+        Shape::cuboid(Vec3::splat(0.1)),
+        3.0,
+        Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
+    );
+    let mut ctx = PhysicsContext::new(no_sleep());
+    run(&mut ctx, &mut world, 60);
+    let dt = 1.0 / 60.0;
+    let c = ctx
+        .contacts()
+        .iter()
+        .find(|c| c.entity_a == b || c.entity_b == b)
+        .unwrap();
+    let n = c.manifold.count as usize;
+    let step: f32 = c.impulses[..n].iter().map(|i| i.step_normal).sum();
+    let last: f32 = c.impulses[..n].iter().map(|i| i.normal).sum();
+    let weight = 3.0 * 9.81;
+    assert!(
+        (step / dt - weight).abs() < 0.001 * weight,
+        "{} N vs {weight} N",
+        step / dt
+    );
+    let substeps = ctx.settings.substeps as f32;
+    assert!((last * substeps / dt - weight).abs() < 0.01 * weight);
+}

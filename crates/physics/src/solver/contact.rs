@@ -65,6 +65,11 @@ pub struct ContactConstraintPoint {
     /// Tangential anchor offset at the start of the step minus the lever arms' (m), per
     /// tangent: the friction rows' position error is this plus the tangential relative motion.
     pub base_drift: [f32; 2],
+    /// Normal impulse summed over the step's substeps (N s): what the contact transmitted in
+    /// the whole step (the accumulated impulse is one substep's).
+    pub step_normal_impulse: f32,
+    /// Friction impulse summed over the step's substeps, world (N s).
+    pub step_friction_impulse: Vec3,
 }
 
 /// A contact manifold prepared for the solver.
@@ -196,6 +201,8 @@ impl ContactConstraint {
                 body_anchor_b: body_rb,
                 friction_anchor,
                 base_drift: [(drift - lever).dot(t1), (drift - lever).dot(t2)],
+                step_normal_impulse: 0.0,
+                step_friction_impulse: Vec3::ZERO,
                 base_separation: input.separation - normal.dot(rb - ra),
                 normal_mass: row_mass(normal),
                 tangent_mass: [row_mass(t1), row_mass(t2)],
@@ -328,6 +335,15 @@ impl ContactConstraint {
         write_pair(bodies, ia, ib, a, b);
     }
 
+    /// Adds this substep's accumulated impulses to the step's totals (after the relax pass).
+    pub fn accumulate_step(&mut self) {
+        let (t1, t2) = (self.tangents[0], self.tangents[1]);
+        for p in &mut self.points[..self.count as usize] {
+            p.step_normal_impulse += p.normal_impulse;
+            p.step_friction_impulse += t1 * p.tangent_impulse[0] + t2 * p.tangent_impulse[1];
+        }
+    }
+
     /// Restitution after the substeps: points that were approaching faster than the
     /// threshold and carried impulse bounce back with `restitution` times that speed.
     pub fn apply_restitution(&mut self, bodies: &mut [SolverBody], threshold: f32) {
@@ -349,6 +365,7 @@ impl ContactConstraint {
                 let new = (p.normal_impulse + impulse).max(0.0);
                 let delta = new - p.normal_impulse;
                 p.normal_impulse = new;
+                p.step_normal_impulse += delta;
                 p.max_normal_impulse = p.max_normal_impulse.max(new);
                 let pv = n * delta;
                 a.apply_impulse(-pv, p.anchor_a);

@@ -77,6 +77,9 @@ pub fn solve(
                 c.solve(bodies, contact_params, false);
             }
         }
+        for c in contacts.iter_mut() {
+            c.accumulate_step();
+        }
     }
     for c in contacts.iter_mut() {
         c.apply_restitution(bodies, settings.restitution_threshold);
