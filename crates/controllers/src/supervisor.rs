@@ -353,9 +353,11 @@ impl Supervisor {
         &self.goal
     }
 
-    /// The active controller's name.
+    /// The active controller's name (empty for a supervisor without controllers).
     pub fn active_name(&self) -> &str {
-        self.slots[self.active].controller.name()
+        self.slots
+            .get(self.active)
+            .map_or("", |s| s.controller.name())
     }
 
     /// The registered controllers' names, in order (the default first).
@@ -421,6 +423,11 @@ impl Supervisor {
         physics: &PhysicsContext,
         dt: f32,
     ) -> Result<(), ControllerError> {
+        if self.slots.is_empty() {
+            return Err(ControllerError::config(
+                "the supervisor has no controller (build it with Supervisor::new)",
+            ));
+        }
         let gravity = physics.settings.gravity;
         let since = if self.started { self.dt_last } else { 0.0 };
         self.state

@@ -508,3 +508,16 @@ fn a_character_without_feet_stays_with_the_ragdoll() {
     assert!(sup.timeline().rounds.iter().all(|r| r.bids[1].bid == 0.0));
     assert!(sim.is_finite());
 }
+
+/// A supervisor without controllers (its `Default`, the placeholder of the ECS system) is an
+/// error to update, not a panic.
+#[test]
+fn an_empty_supervisor_is_an_error_not_a_panic() {
+    let mut sim = humanoid(&["ragdoll"]);
+    let mut empty = marionette_controllers::Supervisor::default();
+    assert_eq!(empty.active_name(), "");
+    let err = empty
+        .update(&mut sim.world, &sim.physics, 1.0 / 60.0)
+        .unwrap_err();
+    assert!(matches!(err, ControllerError::InvalidConfig(_)), "{err}");
+}
