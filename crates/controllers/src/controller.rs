@@ -217,12 +217,11 @@ impl<'w> ControlContext<'w> {
         joint: usize,
         drive: Option<OrientationDrive>,
     ) -> Result<(), ControllerError> {
+        let _ = self.joint_entity(joint)?;
         if let Some(d) = &drive
             && !orientation_drive_is_valid(d)
         {
-            let name = self
-                .character
-                .joint_name(joint.min(self.character.joints.len().saturating_sub(1)));
+            let name = self.character.joint_name(joint).to_owned();
             return Err(self.non_finite(format!("orientation drive on '{name}'")));
         }
         self.with_joint(joint, |j| j.orientation_drive = drive)
@@ -235,6 +234,7 @@ impl<'w> ControlContext<'w> {
         axis: usize,
         drive: Option<Drive>,
     ) -> Result<(), ControllerError> {
+        let _ = self.joint_entity(joint)?;
         if axis > 2 {
             return Err(ControllerError::config(format!("angular axis {axis} > 2")));
         }

@@ -320,6 +320,24 @@ fn a_nan_or_infinite_torque_is_refused_and_the_world_stays_finite() {
         ctx.add_joint_torque(999, Vec3::X),
         Err(ControllerError::OutOfRange { .. })
     ));
+    // Drives: a NaN target is refused, an index out of range is named as such.
+    let nan_drive = marionette_physics::OrientationDrive {
+        target: glam::Quat::from_xyzw(f32::NAN, 0.0, 0.0, 1.0),
+        target_angular_velocity: Vec3::ZERO,
+        spring: marionette_physics::Spring::Stiffness {
+            stiffness: 100.0,
+            damping: 10.0,
+        },
+        max_torque: 50.0,
+    };
+    assert!(matches!(
+        ctx.set_orientation_drive(0, Some(nan_drive)),
+        Err(ControllerError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        ctx.set_orientation_drive(999, Some(nan_drive)),
+        Err(ControllerError::OutOfRange { .. })
+    ));
     ctx.add_joint_torque(0, Vec3::X).unwrap();
     ctx.undo_forces();
     drop(ctx);
@@ -328,6 +346,11 @@ fn a_nan_or_infinite_torque_is_refused_and_the_world_stays_finite() {
             assert!(f.torque.length() < 1e-6, "a torque was left: {f:?}");
         }
     }
+    let joint = sim.world.get::<&Joint>(character.joints[0]).unwrap();
+    assert!(
+        joint.orientation_drive.is_none(),
+        "the NaN drive was written"
+    );
 }
 
 #[test]
