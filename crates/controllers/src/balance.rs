@@ -11,9 +11,13 @@
 //! - **Ankle strategy**: the linear inverted pendulum `x'' = omega^2 (x - p)` says where the
 //!   centre of pressure `p` must be for the COM to follow `x'' = -kp e - kd v` back to the
 //!   support centre (e the COM's offset from it, v its velocity). The COP is clamped into the
-//!   support polygon (the feet cannot pull on the ground) and turned into the ankle torques
-//!   that put it there, capped at human ankle strength: force proportional to the error and
-//!   to the velocity, not a constant push.
+//!   support polygon (the feet cannot pull on the ground); each foot takes a share of the
+//!   weight (lever rule between the feet) at its own COP, the commanded shift projected onto
+//!   its sole, and the ankle torque that balances that ground force about the ankle is applied
+//!   across the ankle joint, capped at human ankle strength: force proportional to the error
+//!   and to the velocity, not a constant push. The torque is explicit, not a drive target,
+//!   because the solver caps a drive's stiffness on a light body (the foot) far below what
+//!   carrying the body needs; the ankle's own drive only damps.
 //! - **Fails** when the capture point leaves the polygon by more than `fail_capture_margin`
 //!   (from there no ankle torque can stop the COM), when a body other than a foot touches
 //!   the ground, or when the pelvis tilts past `fail_tilt_deg`: the supervisor then hands the
