@@ -1,0 +1,64 @@
+// The skinned character: linear blend skinning of up to 8 bone influences per vertex, on the
+// GPU, from the bone matrices the rig computes each frame; lit by one directional light and
+// a sky/ground hemisphere.
+
+struct Camera {
+    view_proj: mat4x4<f32>,
+    // xyz: the eye; w: the floor height.
+    eye: vec4<f32>,
+    // xyz: the light's direction (towards the scene).
+    light_dir: vec4<f32>,
+    // Blob shadow under the character: x, z of its centre, radius, darkness.
+    shadow: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> camera: Camera;
+@group(0) @binding(1) var<storage, read> bones: array<mat4x4<f32>>;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) joints0: vec4<u32>,
+    @location(3) joints1: vec4<u32>,
+    @location(4) weights0: vec4<f32>,
+    @location(5) weights1: vec4<f32>,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) normal: vec3<f32>,
+    @location(1) world: vec3<f32>,
+};
+
+@vertex
+fn vs_main(v: VertexIn) -> VertexOut {
+    // The weights of a file need not sum to one: normalise them here.
+    let total = dot(v.weights0, vec4<f32>(1.0)) + dot(v.weights1, vec4<f32>(1.0));
+    let inv = 1.0 / max(total, 1e-6);
+    let skin = (bones[v.joints0.x] * v.weights0.x
+        + bones[v.joints0.y] * v.weights0.y
+        + bones[v.joints0.z] * v.weights0.z
+        + bones[v.joints0.w] * v.weights0.w
+        + bones[v.joints1.x] * v.weights1.x
+        + bones[v.joints1.y] * v.weights1.y
+        + bones[v.joints1.z] * v.weights1.z
+        + bones[v.joints1.w] * v.weights1.w) * inv;
+    let world = skin * vec4<f32>(v.position, 1.0);
+    var out: VertexOut;
+    out.clip = camera.view_proj * world;
+    out.world = world.xyz;
+    // The bones are rigid (rotation and translation): their upper 3x3 turns normals too.
+    out.normal = (skin * vec4<f32>(v.normal, 0.0)).xyz;
+    return out;
+}
+
+@fragment
+fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+    let n = normalize(in.normal);
+    let to_light = normalize(-camera.light_dir.xyz);
+    let diffuse = max(dot(n, to_light), 0.0);
+    let hemisphere = 0.5 + 0.5 * n.y;
+    let base = vec3<f32>(0.80, 0.60, 0.48);
+    let color = base * (0.30 * hemisphere + 0.70 * diffuse) + vec3<f32>(0.04);
+    return vec4<f32>(color, 1.0);
+}
