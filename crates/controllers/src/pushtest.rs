@@ -22,6 +22,7 @@ use crate::error::ControllerError;
 use crate::registry::ControllerRegistry;
 use crate::scene::SceneFile;
 use crate::sim::{Push, Simulation, SimulationSnapshot};
+use crate::supervisor::max_in_window;
 
 /// How the push test runs.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -249,18 +250,6 @@ fn trial(
         switches,
         capture_excursion_m: excursion.max(0.0),
     })
-}
-
-fn max_in_window(times: &[f32], window: f32) -> usize {
-    let mut best = 0;
-    let mut lo = 0;
-    for hi in 0..times.len() {
-        while times[hi] - times[lo] > window {
-            lo += 1;
-        }
-        best = best.max(hi - lo + 1);
-    }
-    best
 }
 
 /// Runs the push test on the first character of `scene`.

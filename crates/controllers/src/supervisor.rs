@@ -134,16 +134,21 @@ impl Timeline {
     /// The largest number of switches inside any window of `window` seconds.
     pub fn max_switches_in(&self, window: f32) -> usize {
         let t: Vec<f32> = self.switches.iter().map(|r| r.time).collect();
-        let mut best = 0;
-        let mut lo = 0;
-        for hi in 0..t.len() {
-            while t[hi] - t[lo] > window {
-                lo += 1;
-            }
-            best = best.max(hi - lo + 1);
-        }
-        best
+        max_in_window(&t, window)
     }
+}
+
+/// The most of the sorted `times` (s) inside any window of `window` seconds.
+pub fn max_in_window(times: &[f32], window: f32) -> usize {
+    let mut best = 0;
+    let mut lo = 0;
+    for hi in 0..times.len() {
+        while times[hi] - times[lo] > window {
+            lo += 1;
+        }
+        best = best.max(hi - lo + 1);
+    }
+    best
 }
 
 /// The old controller's drives and last torques, fading out under the supervisor.

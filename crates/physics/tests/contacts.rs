@@ -396,19 +396,7 @@ fn loaded_light_box_does_not_creep_down_a_slope() {
 /// Each foot contact point carries a static-friction anchor while it carries load.
 #[test]
 fn resting_contacts_carry_friction_anchors() {
-    let mut world = hecs::World::new();
-    world.spawn((
-        RigidBody::fixed(),
-        Pose::IDENTITY,
-        Velocity::default(),
-        Collider::new(Shape::plane(Vec3::Y)),
-    ));
-    let b = dynamic_collider(
-        &mut world,
-        Shape::cuboid(Vec3::splat(0.1)),
-        1.0,
-        Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
-    );
+    let (mut world, b) = box_on_plane(1.0);
     let mut ctx = PhysicsContext::new(no_sleep());
     run(&mut ctx, &mut world, 30);
     let contact = ctx
@@ -462,15 +450,8 @@ fn manifold_prefers_touching_points_over_speculative_tips() {
 /// `detect_contacts` finds what touches without moving anything.
 #[test]
 fn detect_contacts_moves_nothing() {
-    let mut world = hecs::World::new();
-    world.spawn((
-        RigidBody::fixed(),
-        Pose::IDENTITY,
-        Velocity::default(),
-        Collider::new(Shape::plane(Vec3::Y)),
-    ));
-    let start = Pose::from_translation(Vec3::new(0.0, 0.1, 0.0));
-    let b = dynamic_collider(&mut world, Shape::cuboid(Vec3::splat(0.1)), 1.0, start);
+    let (mut world, b) = box_on_plane(1.0);
+    let start = pose(&world, b);
     let mut ctx = PhysicsContext::new(no_sleep());
     assert!(ctx.contacts().is_empty());
     ctx.detect_contacts(&mut world).unwrap();
@@ -486,19 +467,7 @@ fn detect_contacts_moves_nothing() {
 /// substep's accumulated impulse is a fraction of it.
 #[test]
 fn step_impulses_carry_the_weight_of_a_resting_box() {
-    let mut world = hecs::World::new();
-    world.spawn((
-        RigidBody::fixed(),
-        Pose::IDENTITY,
-        Velocity::default(),
-        Collider::new(Shape::plane(Vec3::Y)),
-    ));
-    let b = dynamic_collider(
-        &mut world,
-        Shape::cuboid(Vec3::splat(0.1)),
-        3.0,
-        Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
-    );
+    let (mut world, b) = box_on_plane(3.0);
     let mut ctx = PhysicsContext::new(no_sleep());
     run(&mut ctx, &mut world, 60);
     let dt = 1.0 / 60.0;
@@ -518,4 +487,22 @@ fn step_impulses_carry_the_weight_of_a_resting_box() {
     );
     let substeps = ctx.settings.substeps as f32;
     assert!((last * substeps / dt - weight).abs() < 0.01 * weight);
+}
+
+/// A 0.2 m box of `mass` kg resting on the plane y = 0.
+fn box_on_plane(mass: f32) -> (hecs::World, hecs::Entity) {
+    let mut world = hecs::World::new();
+    world.spawn((
+        RigidBody::fixed(),
+        Pose::IDENTITY,
+        Velocity::default(),
+        Collider::new(Shape::plane(Vec3::Y)),
+    ));
+    let b = dynamic_collider(
+        &mut world,
+        Shape::cuboid(Vec3::splat(0.1)),
+        mass,
+        Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
+    );
+    (world, b)
 }
