@@ -128,6 +128,10 @@ impl Contact {
 /// Solver scratch: flat arrays indexed by dense body id, rebuilt each step.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Scratch {
+    /// Body entities sorted by id: the order bodies are gathered in.
+    pub body_order: Vec<hecs::Entity>,
+    /// Joint entities sorted by id: the order joints are prepared in.
+    pub joint_order: Vec<hecs::Entity>,
     pub entities: Vec<hecs::Entity>,
     pub kinds: Vec<BodyKind>,
     pub sleeping: Vec<bool>,
@@ -395,17 +399,29 @@ impl PhysicsContext {
         s.body_proxy.clear();
         s.bvh_aabbs.clear();
         s.bvh_proxy.clear();
-        for (entity, body, pose, vel, force, collider) in world
-            .query_mut::<(
-                hecs::Entity,
-                &mut RigidBody,
-                &Pose,
-                &Velocity,
-                Option<&ExternalForce>,
-                Option<&Collider>,
-            )>()
-            .into_iter()
-        {
+        // Bodies in entity order, not query order: query order follows hecs's archetypes,
+        // which change when a component is added or removed (a force, a snapshot restore), and
+        // the solver's order must depend on the scene alone.
+        let mut order = std::mem::take(&mut s.body_order);
+        order.clear();
+        order.extend(
+            world
+                .query_mut::<(hecs::Entity, &RigidBody)>()
+                .into_iter()
+                .map(|(e, _)| e),
+        );
+        order.sort_unstable_by_key(|e| e.to_bits());
+        let mut view = world.view_mut::<(
+            &mut RigidBody,
+            &Pose,
+            &Velocity,
+            Option<&ExternalForce>,
+            Option<&Collider>,
+        )>();
+        for &entity in &order {
+            let Some((body, pose, vel, force, collider)) = view.get_mut(entity) else {
+                continue;
+            };
             let dense = s.entities.len() as u32;
             let index = entity.id() as usize;
             if s.dense_of.len() <= index {
@@ -491,6 +507,7 @@ impl PhysicsContext {
                 }
             }
         }
+        s.body_order = order;
     }
 
     fn find_candidate_pairs(&mut self, world: &hecs::World) {
@@ -750,7 +767,21 @@ impl PhysicsContext {
 
         s.joint_constraints.clear();
         s.joint_entities.clear();
-        for (entity, joint) in world.query::<(hecs::Entity, &Joint)>().iter() {
+        // Joints in entity order too (see `gather`).
+        let mut order = std::mem::take(&mut s.joint_order);
+        order.clear();
+        order.extend(
+            world
+                .query::<(hecs::Entity, &Joint)>()
+                .iter()
+                .map(|(e, _)| e),
+        );
+        order.sort_unstable_by_key(|e| e.to_bits());
+        let joints = world.view::<&Joint>();
+        for &entity in &order {
+            let Some(joint) = joints.get(entity) else {
+                continue;
+            };
             let (ia, ib) = (
                 s.dense_of[joint.body_a.id() as usize] as usize,
                 s.dense_of[joint.body_b.id() as usize] as usize,
@@ -779,6 +810,8 @@ impl PhysicsContext {
             s.joint_constraints.push(jc);
             s.joint_entities.push(entity);
         }
+        drop(joints);
+        s.joint_order = order;
     }
 
     fn store_impulses(&mut self) {

@@ -164,8 +164,9 @@ impl PhysicsContext {
     }
 }
 
-/// A hash (FNV-1a over the bits) of every body's pose and velocity, in query order: equal
-/// hashes mean bit-identical states.
+/// A hash (FNV-1a over the bits) of every body's pose and velocity, in entity order (so it
+/// does not depend on how hecs happens to lay the components out): equal hashes mean
+/// bit-identical states.
 pub fn state_hash(world: &hecs::World) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     let mut feed = |x: f32| {
@@ -174,11 +175,15 @@ pub fn state_hash(world: &hecs::World) -> u64 {
             h = h.wrapping_mul(0x0000_0100_0000_01b3);
         }
     };
-    for (pose, vel) in world
-        .query::<(&Pose, &Velocity)>()
-        .with::<&RigidBody>()
+    let mut q = world
+        .query::<(hecs::Entity, &Pose, &Velocity)>()
+        .with::<&RigidBody>();
+    let mut bodies: Vec<(u64, Pose, Velocity)> = q
         .iter()
-    {
+        .map(|(e, pose, vel)| (e.to_bits().get(), *pose, *vel))
+        .collect();
+    bodies.sort_unstable_by_key(|b| b.0);
+    for (_, pose, vel) in bodies {
         for x in pose
             .position
             .to_array()
