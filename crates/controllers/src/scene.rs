@@ -358,6 +358,31 @@ impl SceneFile {
     /// on the floor with its supervisor. Errors: an unknown controller or goal, a model the
     /// rig refuses, a bad shape, a duplicated controller.
     pub fn build(&self, registry: &ControllerRegistry) -> Result<Simulation, ControllerError> {
+        Ok(self.build_with_models(registry)?.0)
+    }
+
+    /// Like [`build`](Self::build), and also returns each character's skinned model and
+    /// ragdoll settings, in character order: what a renderer needs to draw the skinned mesh.
+    ///
+    /// ```
+    /// use marionette_controllers::{ControllerRegistry, SceneFile};
+    ///
+    /// let scene = SceneFile::single("humanoid", &["ragdoll", "balance"]);
+    /// let (sim, models) = scene.build_with_models(&ControllerRegistry::with_builtins()).unwrap();
+    /// assert_eq!(models.len(), sim.characters.len());
+    /// assert_eq!(models[0].1.skeleton.bones.len(), models[0].0.skeleton.bones.len());
+    /// ```
+    pub fn build_with_models(
+        &self,
+        registry: &ControllerRegistry,
+    ) -> Result<
+        (
+            Simulation,
+            Vec<(marionette_rig::SkinnedModel, RagdollSettings)>,
+        ),
+        ControllerError,
+    > {
+        let mut models = Vec::with_capacity(self.characters.len());
         let mut sim = Simulation::new(self.physics.settings(), self.dt)?;
         let floor_y = self.floor.as_ref().map_or(0.0, |f| f.height);
         if let Some(f) = &self.floor {
@@ -436,8 +461,9 @@ impl SceneFile {
             sup.set_config(c.supervisor.clone());
             sup.set_goal(goal);
             sim.add_character(sup);
+            models.push((skinned, settings));
         }
-        Ok(sim)
+        Ok((sim, models))
     }
 
     fn scenery_shape(&self, i: usize, s: &ScenerySection) -> Result<Shape, ControllerError> {

@@ -15,7 +15,7 @@ use marionette_physics::{PhysicsContext, PhysicsSnapshot, Pose, RigidBody, Setti
 
 use crate::controller::add_external_force;
 use crate::error::ControllerError;
-use crate::supervisor::{Supervisor, run_supervisors};
+use crate::supervisor::{Bid, Supervisor, run_supervisors};
 
 /// The frame time step of simulations built here (s): 60 Hz.
 pub const DEFAULT_DT: f32 = 1.0 / 60.0;
@@ -52,12 +52,6 @@ pub struct Push {
 }
 
 impl Push {
-    /// Whether the push acts over the frame `[t, t + dt)`, and with which fraction of it.
-    fn overlap(&self, t: f32, dt: f32) -> f32 {
-        let (a, b) = (self.start.max(t), (self.start + self.duration).min(t + dt));
-        ((b - a) / dt).clamp(0.0, 1.0)
-    }
-
     fn validate(&self) -> Result<(), ControllerError> {
         let ok = self.start.is_finite()
             && self.start >= 0.0
@@ -136,7 +130,38 @@ pub struct Simulation {
     pub time: f32,
     /// The entities that carry each character's [`Supervisor`], in scene order.
     pub characters: Vec<hecs::Entity>,
-    pushes: Vec<(usize, Push, usize)>,
+    pushes: Vec<ScheduledPush>,
+    last_timing: FrameTiming,
+}
+
+/// A push resolved to a body and a world direction.
+#[derive(Clone, Copy, Debug)]
+struct ScheduledPush {
+    character: usize,
+    part: usize,
+    start: f32,
+    duration: f32,
+    /// Unit direction, world frame.
+    direction: Vec3,
+    /// Impulse (N s).
+    impulse_ns: f32,
+}
+
+impl ScheduledPush {
+    /// The fraction of the frame `[t, t + dt)` the push acts over.
+    fn overlap(&self, t: f32, dt: f32) -> f32 {
+        let (a, b) = (self.start.max(t), (self.start + self.duration).min(t + dt));
+        ((b - a) / dt).clamp(0.0, 1.0)
+    }
+}
+
+/// Where the time of one [`Simulation::step`] went (wall clock, s).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameTiming {
+    /// Supervisors and controllers (state, bidding, control) and the pushes.
+    pub controllers: f32,
+    /// The physics step.
+    pub physics: f32,
 }
 
 /// A saved [`Simulation`]: physics state, supervisors and time.
@@ -161,6 +186,7 @@ impl Simulation {
             time: 0.0,
             characters: Vec::new(),
             pushes: Vec::new(),
+            last_timing: FrameTiming::default(),
         })
     }
 
@@ -200,11 +226,78 @@ impl Simulation {
     /// that is not finite, negative or of zero duration.
     pub fn add_push(&mut self, character: usize, push: Push) -> Result<(), ControllerError> {
         push.validate()?;
-        let part = {
+        let (part, direction) = {
             let sup = self.supervisor(character)?;
-            sup.character().require_part(&push.body)?
+            let ch = sup.character();
+            (
+                ch.require_part(&push.body)?,
+                ch.direction(push.direction_deg),
+            )
         };
-        self.pushes.push((character, push, part));
+        self.pushes.push(ScheduledPush {
+            character,
+            part,
+            start: push.start,
+            duration: push.duration,
+            direction,
+            impulse_ns: push.impulse_ns,
+        });
+        Ok(())
+    }
+
+    /// Schedules a push of `impulse` (N s, world frame, any direction) on body `part` of
+    /// character `i`, spread evenly over `duration` seconds from `start`: what the viewer's
+    /// push tool applies. Errors: an unknown character or part, a non-finite impulse, a start
+    /// before 0, a duration that is not positive.
+    ///
+    /// ```
+    /// use marionette_controllers::{ControllerRegistry, SceneFile};
+    /// use marionette_physics::glam::Vec3;
+    ///
+    /// let mut sim = SceneFile::single("humanoid", &["ragdoll", "balance"])
+    ///     .build(&ControllerRegistry::with_builtins())
+    ///     .unwrap();
+    /// let pelvis = sim.supervisor(0).unwrap().character().require_part("pelvis").unwrap();
+    /// sim.add_world_push(0, pelvis, 0.1, Vec3::new(5.0, 0.0, 0.0), 0.1).unwrap();
+    /// assert!(sim.add_world_push(0, pelvis, 0.1, Vec3::NAN, 0.1).is_err());
+    /// ```
+    pub fn add_world_push(
+        &mut self,
+        character: usize,
+        part: usize,
+        start: f32,
+        impulse: Vec3,
+        duration: f32,
+    ) -> Result<(), ControllerError> {
+        if !(impulse.is_finite()
+            && start.is_finite()
+            && start >= 0.0
+            && duration.is_finite()
+            && duration > 0.0)
+        {
+            return Err(ControllerError::config(format!(
+                "push of {impulse} N s at {start} s over {duration} s: the impulse and start \
+                 must be finite, the start >= 0 and the duration > 0"
+            )));
+        }
+        {
+            let sup = self.supervisor(character)?;
+            let parts = sup.character().bodies.len();
+            if part >= parts {
+                return Err(ControllerError::config(format!(
+                    "character {character} has {parts} bodies, not a body {part}"
+                )));
+            }
+        }
+        let impulse_ns = impulse.length();
+        self.pushes.push(ScheduledPush {
+            character,
+            part,
+            start,
+            duration,
+            direction: impulse.normalize_or_zero(),
+            impulse_ns,
+        });
         Ok(())
     }
 
@@ -215,26 +308,64 @@ impl Simulation {
 
     /// One frame: supervisors, pushes, physics.
     pub fn step(&mut self) -> Result<(), ControllerError> {
+        let started = std::time::Instant::now();
         run_supervisors(&mut self.world, &self.physics, self.dt)?;
         for i in 0..self.pushes.len() {
-            let (c, ref push, part) = self.pushes[i];
+            let push = self.pushes[i];
             let fraction = push.overlap(self.time, self.dt);
             if fraction <= 0.0 {
                 continue;
             }
-            let (entity, direction) = {
-                let sup = self.supervisor(c)?;
-                let ch = sup.character();
-                (ch.bodies[part], ch.direction(push.direction_deg))
-            };
+            let entity = self.supervisor(push.character)?.character().bodies[push.part];
             // The mean force over the frame gives the push's exact impulse.
-            let force = direction * (push.impulse_ns / push.duration * fraction);
+            let force = push.direction * (push.impulse_ns / push.duration * fraction);
             add_external_force(&mut self.world, entity, force, Vec3::ZERO)
-                .map_err(|_| ControllerError::MissingEntity(push.body.clone()))?;
+                .map_err(|_| ControllerError::MissingEntity(format!("pushed body {entity:?}")))?;
         }
+        // Finished pushes go, so that a long session of pushes does not grow the list.
+        let now = self.time + self.dt;
+        self.pushes.retain(|p| p.start + p.duration > now);
+        let controlled = std::time::Instant::now();
         self.physics.step(&mut self.world, self.dt)?;
+        self.last_timing = FrameTiming {
+            controllers: (controlled - started).as_secs_f32(),
+            physics: controlled.elapsed().as_secs_f32(),
+        };
         self.time += self.dt;
         Ok(())
+    }
+
+    /// Where the time of the last [`step`](Self::step) went. Wall-clock figures for a
+    /// display: they never feed back into the simulation.
+    pub fn last_timing(&self) -> FrameTiming {
+        self.last_timing
+    }
+
+    /// Every controller's bid for character `i` at this moment (see
+    /// [`Supervisor::current_bids`]), for a live display; the simulation does not change.
+    pub fn current_bids(&mut self, i: usize) -> Result<Vec<Bid>, ControllerError> {
+        let e = *self
+            .characters
+            .get(i)
+            .ok_or_else(|| ControllerError::config(format!("no character {i}")))?;
+        // The bids read the world through a context that needs it mutably: take the
+        // supervisor out while they run and put it back unchanged.
+        let sup = {
+            let mut s = self.world.get::<&mut Supervisor>(e).map_err(|_| {
+                ControllerError::MissingEntity(format!("supervisor of character {i}"))
+            })?;
+            std::mem::take(&mut *s)
+        };
+        let bids = sup.current_bids(&mut self.world, &self.physics);
+        if let Ok(mut s) = self.world.get::<&mut Supervisor>(e) {
+            *s = sup;
+        }
+        Ok(bids)
+    }
+
+    /// Pushes scheduled and not yet over.
+    pub fn pending_pushes(&self) -> usize {
+        self.pushes.len()
     }
 
     /// Steps until `seconds` more have passed (whole frames).

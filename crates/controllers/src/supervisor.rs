@@ -498,6 +498,31 @@ impl Supervisor {
         Ok(())
     }
 
+    /// Every controller's bid at this moment, as a round held now would see it (cooldowns
+    /// included), in registration order: for a display that shows the bids live, also
+    /// between rounds. Reads only; the simulation does not change.
+    pub fn current_bids(&self, world: &mut hecs::World, physics: &PhysicsContext) -> Vec<Bid> {
+        let now = self.state.time;
+        (0..self.slots.len())
+            .map(|i| {
+                let raw = {
+                    let ctx = self.context(world, physics, i);
+                    self.slots[i].controller.bid(&ctx, &self.goal)
+                };
+                let raw = if raw.is_finite() { raw.max(0.0) } else { 0.0 };
+                let slot = &self.slots[i];
+                let cooling = i != self.default && now < slot.cooldown_until;
+                Bid {
+                    controller: slot.controller.name().to_owned(),
+                    bid: raw,
+                    weight: slot.weight,
+                    effective: if cooling { 0.0 } else { slot.weight * raw },
+                    cooling_down: cooling,
+                }
+            })
+            .collect()
+    }
+
     fn context<'a>(
         &'a self,
         world: &'a mut hecs::World,

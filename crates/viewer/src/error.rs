@@ -29,6 +29,9 @@ pub enum ViewerError {
     /// The rig failed.
     #[error(transparent)]
     Rig(#[from] marionette_rig::RigError),
+    /// The window or its surface could not be made (no display, for example).
+    #[error("cannot open a window: {0} (without a display, use --screenshot, or run under Xvfb)")]
+    Window(String),
     /// Bad arguments.
     #[error("{0}")]
     Usage(String),

@@ -2,7 +2,7 @@
 //! puts the character's pixels where the camera says they must be.
 
 use glam::{Mat4, Vec2, Vec3};
-use marionette_viewer::render::{Camera, FrameSettings, OffscreenRenderer};
+use marionette_viewer::render::{BlobShadow, Camera, FrameSettings, OffscreenRenderer};
 use marionette_viewer::{ViewerError, shaders};
 
 #[test]
@@ -53,7 +53,7 @@ fn offscreen_humanoid_covers_the_expected_region() {
     .unwrap();
     let bones = model.skeleton.bones.len();
     let (w, h) = (320u32, 240u32);
-    let Some(r) = renderer(&model.mesh, bones, w, h) else {
+    let Some(mut r) = renderer(&model.mesh, bones, w, h) else {
         return;
     };
     let fov = 45f32.to_radians();
@@ -64,9 +64,12 @@ fn offscreen_humanoid_covers_the_expected_region() {
             target: Vec3::new(0.0, 0.875, 0.0),
             fov_y: fov,
         },
-        floor_y: 0.0,
-        shadow_centre: Vec2::ZERO,
-        shadow_radius: 0.3,
+        floor_y: Some(0.0),
+        shadows: vec![BlobShadow {
+            centre: Vec2::ZERO,
+            radius: 0.3,
+            darkness: 0.55,
+        }],
     };
     let rgba = r.render(&vec![Mat4::IDENTITY; bones], &frame).unwrap();
     assert_eq!(rgba.len(), (w * h * 4) as usize);
@@ -128,7 +131,7 @@ fn bad_renderer_input_is_an_error() {
         OffscreenRenderer::new(&model.mesh, 1, 10, 10),
         Err(ViewerError::Usage(_))
     ));
-    let Some(r) = renderer(&model.mesh, bones, 16, 16) else {
+    let Some(mut r) = renderer(&model.mesh, bones, 16, 16) else {
         return;
     };
     let frame = FrameSettings {
@@ -137,12 +140,108 @@ fn bad_renderer_input_is_an_error() {
             target: Vec3::ZERO,
             fov_y: 1.0,
         },
-        floor_y: 0.0,
-        shadow_centre: Vec2::ZERO,
-        shadow_radius: 0.3,
+        floor_y: Some(0.0),
+        shadows: vec![BlobShadow {
+            centre: Vec2::ZERO,
+            radius: 0.3,
+            darkness: 0.55,
+        }],
     };
     assert!(matches!(
         r.render(&[Mat4::IDENTITY], &frame),
         Err(ViewerError::Usage(_))
     ));
+}
+
+/// The README's screenshot command, offscreen: the panels cover the right of the picture in
+/// egui's dark theme, the character stands in the middle of the part left to the scene, and
+/// the world is bit-identical to one simulated with no renderer at all.
+#[test]
+fn screenshot_with_panels_shows_both_and_leaves_the_simulation_alone() {
+    use marionette_viewer::screenshot::{ScreenshotOptions, screenshot};
+    use marionette_viewer::session::Source;
+    let out = std::env::temp_dir().join(format!("marionette-shot-{}.png", std::process::id()));
+    let options = ScreenshotOptions {
+        frames: 30,
+        render_frames: 2,
+        size: (960, 540),
+        panels: true,
+        ..Default::default()
+    };
+    let report = match screenshot(Source::Model("humanoid".into()), &options, &out) {
+        Ok(r) => r,
+        Err(ViewerError::NoAdapter) if std::env::var_os("CI").is_none() => {
+            eprintln!("no graphics adapter here: the screenshot check did not run");
+            return;
+        }
+        Err(e) => panic!("screenshot: {e}"),
+    };
+    assert_eq!(report.render_frames, 2);
+    let mut plain = marionette_controllers::SceneFile::single("humanoid", &["ragdoll", "balance"])
+        .build(&marionette_controllers::ControllerRegistry::with_builtins())
+        .unwrap();
+    for _ in 0..30 {
+        plain.step().unwrap();
+    }
+    assert_eq!(
+        report.state_hash,
+        marionette_physics::state_hash(&plain.world)
+    );
+
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&out).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut rgba = vec![0; reader.output_buffer_size().unwrap()];
+    reader.next_frame(&mut rgba).unwrap();
+    let _ = std::fs::remove_file(&out);
+    let (w, h) = (960usize, 540usize);
+    let px = |x: usize, y: usize| {
+        let i = (y * w + x) * 4;
+        (rgba[i] as i32, rgba[i + 1] as i32, rgba[i + 2] as i32)
+    };
+    // The panel: the rightmost column is dark grey (egui's dark theme), no sky.
+    let dark = (0..h)
+        .filter(|&y| {
+            let (r, g, b) = px(w - 3, y);
+            r < 70 && g < 70 && b < 70 && (r - b).abs() < 12
+        })
+        .count();
+    assert!(
+        dark as f32 > 0.9 * h as f32,
+        "{dark} of {h} panel pixels dark"
+    );
+    // Where the panel starts, on the top row (above its first heading).
+    let panel_width = (0..w)
+        .rev()
+        .take_while(|&x| {
+            let (r, g, b) = px(x, 1);
+            r < 70 && g < 70 && b < 70
+        })
+        .count();
+    assert!(
+        panel_width > w / 8 && panel_width < w / 2,
+        "panel {panel_width} px wide"
+    );
+    let scene_width = w - panel_width;
+    // The character: skin pixels, centred in the scene's part and clear of the panel.
+    let (mut min_x, mut max_x, mut count) = (w, 0, 0);
+    for y in 0..h {
+        for x in 0..scene_width {
+            let (r, _, b) = px(x, y);
+            if r > b + 25 && r > 120 {
+                min_x = min_x.min(x);
+                max_x = max_x.max(x);
+                count += 1;
+            }
+        }
+    }
+    assert!(count > 2000, "{count} character pixels");
+    let centre = 0.5 * (min_x + max_x) as f32;
+    assert!(
+        max_x + 10 < scene_width,
+        "the character runs under the panel"
+    );
+    assert!(
+        (centre - 0.5 * scene_width as f32).abs() < 0.1 * scene_width as f32,
+        "character centre {centre} in a scene {scene_width} px wide"
+    );
 }

@@ -1,11 +1,15 @@
 // The floor: a 40 m square at the floor height with a 1 m grid (anti-aliased with fwidth)
-// and a soft blob shadow under the character, so that contact with the floor reads.
+// and a soft blob shadow under each character, so that contact with the floor reads.
 
 struct Camera {
     view_proj: mat4x4<f32>,
+    // xyz: the eye; w: the floor height.
     eye: vec4<f32>,
+    // xyz: the light's direction (towards the scene).
     light_dir: vec4<f32>,
-    shadow: vec4<f32>,
+    // Blob shadows on the floor, one per character: x, z of the centre, radius, darkness
+    // (0: none).
+    shadows: array<vec4<f32>, 8>,
 };
 
 @group(0) @binding(0) var<uniform> camera: Camera;
@@ -33,8 +37,11 @@ fn fs_ground(in: GroundOut) -> @location(0) vec4<f32> {
     let cell = abs(fract(in.world.xz - vec2<f32>(0.5)) - vec2<f32>(0.5)) / fwidth(in.world.xz);
     let line = 1.0 - min(min(cell.x, cell.y), 1.0);
     var color = mix(vec3<f32>(0.62, 0.63, 0.60), vec3<f32>(0.40, 0.41, 0.40), line);
-    let d = length(in.world.xz - camera.shadow.xy) / max(camera.shadow.z, 1e-3);
-    color = color * (1.0 - camera.shadow.w * exp(-2.0 * d * d));
+    for (var k = 0u; k < 8u; k = k + 1u) {
+        let s = camera.shadows[k];
+        let d = length(in.world.xz - s.xy) / max(s.z, 1e-3);
+        color = color * (1.0 - s.w * exp(-2.0 * d * d));
+    }
     // Fade the far floor into the sky.
     let fade = clamp(length(in.world.xz - camera.eye.xz) / 20.0, 0.0, 1.0);
     color = mix(color, vec3<f32>(0.70, 0.78, 0.88), fade * fade);

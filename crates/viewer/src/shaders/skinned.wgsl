@@ -1,6 +1,7 @@
-// The skinned character: linear blend skinning of up to 8 bone influences per vertex, on the
-// GPU, from the bone matrices the rig computes each frame; lit by one directional light and
-// a sky/ground hemisphere.
+// Skinned meshes: linear blend skinning of up to 8 bone influences per vertex, on the GPU,
+// from the bone matrices the rig computes each frame; lit by one directional light and a
+// sky/ground hemisphere. The character, its physics hulls (one bone per body) and the
+// scenery (one identity bone) all go through here.
 
 struct Camera {
     view_proj: mat4x4<f32>,
@@ -8,12 +9,20 @@ struct Camera {
     eye: vec4<f32>,
     // xyz: the light's direction (towards the scene).
     light_dir: vec4<f32>,
-    // Blob shadow under the character: x, z of its centre, radius, darkness.
-    shadow: vec4<f32>,
+    // Blob shadows on the floor, one per character: x, z of the centre, radius, darkness
+    // (0: none).
+    shadows: array<vec4<f32>, 8>,
 };
 
 @group(0) @binding(0) var<uniform> camera: Camera;
 @group(0) @binding(1) var<storage, read> bones: array<mat4x4<f32>>;
+
+// The mesh's colour; alpha below 1 draws it translucent (the physics hulls).
+struct Material {
+    color: vec4<f32>,
+};
+
+@group(0) @binding(2) var<uniform> material: Material;
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
@@ -58,7 +67,7 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     let to_light = normalize(-camera.light_dir.xyz);
     let diffuse = max(dot(n, to_light), 0.0);
     let hemisphere = 0.5 + 0.5 * n.y;
-    let base = vec3<f32>(0.80, 0.60, 0.48);
+    let base = material.color.rgb;
     let color = base * (0.30 * hemisphere + 0.70 * diffuse) + vec3<f32>(0.04);
-    return vec4<f32>(color, 1.0);
+    return vec4<f32>(color, material.color.a);
 }
