@@ -108,8 +108,11 @@ pub fn screenshot(
             view.camera.follow_point(p, session.sim.dt);
         }
         let last = frames.max(1);
-        if painter.is_some() && f + UI_FRAMES >= last {
+        if painter.is_some() {
+            // The timeline plot shows every frame's bids, as in the window.
             view.sample_bids(&mut session);
+        }
+        if painter.is_some() && f + UI_FRAMES >= last {
             let input = egui::RawInput {
                 screen_rect: Some(egui::Rect::from_min_size(
                     egui::Pos2::ZERO,

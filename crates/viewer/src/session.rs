@@ -135,12 +135,12 @@ pub struct BodyRef {
 /// use marionette_viewer::session::{Source, ViewerSession};
 ///
 /// let mut session = ViewerSession::open(Source::Model("humanoid".into())).unwrap();
-/// // 0.11 s of wall clock at 60 Hz: 6 frames (the remainder waits for the next call).
-/// assert_eq!(session.advance(0.11), 6);
+/// // 0.055 s of wall clock at 60 Hz: 3 frames (the remainder waits for the next call).
+/// assert_eq!(session.advance(0.055), 3);
 /// session.paused = true;
 /// assert_eq!(session.advance(1.0), 0);
 /// session.step_once();
-/// assert_eq!(session.frames(), 7);
+/// assert_eq!(session.frames(), 4);
 /// // A bad file leaves what was loaded running, with a message.
 /// assert!(session.load(Source::Model("no/such.glb".into())).is_err());
 /// assert_eq!(session.characters.len(), 1);

@@ -353,9 +353,18 @@ fn timeline_plot(
             [Pos2::new(x, rect.top()), Pos2::new(x, rect.bottom())],
             Stroke::new(1.0, Color32::from_rgb(255, 80, 80)),
         );
+        // The label on the side with room.
+        let (at, align) = if x > rect.center().x {
+            (
+                Pos2::new(x - 2.0, rect.top() + 2.0),
+                egui::Align2::RIGHT_TOP,
+            )
+        } else {
+            (Pos2::new(x + 2.0, rect.top() + 2.0), egui::Align2::LEFT_TOP)
+        };
         painter.text(
-            Pos2::new(x + 2.0, rect.top() + 2.0),
-            egui::Align2::LEFT_TOP,
+            at,
+            align,
             label,
             egui::FontId::proportional(10.0),
             Color32::from_gray(220),
