@@ -35,7 +35,7 @@ pub use pushtest::{PushTestOptions, PushTestReport, run_push_test};
 pub use ragdoll::RagdollController;
 pub use registry::ControllerRegistry;
 pub use scene::SceneFile;
-pub use sim::{FrameTiming, Push, Simulation, SimulationSnapshot, character_settings};
+pub use sim::{FrameTiming, Push, SimEvent, Simulation, SimulationSnapshot, character_settings};
 pub use state::{CharacterState, JointState, SupportPolygon};
 pub use supervisor::{
     Bid, BiddingRound, RoundReason, Supervisor, SupervisorConfig, Timeline, run_supervisors,

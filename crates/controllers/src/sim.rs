@@ -132,6 +132,8 @@ pub struct Simulation {
     pub characters: Vec<hecs::Entity>,
     pushes: Vec<ScheduledPush>,
     last_timing: FrameTiming,
+    events: Vec<SimEvent>,
+    switches_seen: Vec<usize>,
 }
 
 /// A push resolved to a body and a world direction.
@@ -153,6 +155,26 @@ impl ScheduledPush {
         let (a, b) = (self.start.max(t), (self.start + self.duration).min(t + dt));
         ((b - a) / dt).clamp(0.0, 1.0)
     }
+}
+
+/// Something that happened in a frame of a [`Simulation`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum SimEvent {
+    /// A character's supervisor handed the body to another controller (before the step).
+    Switched {
+        /// The character's index.
+        character: usize,
+        /// Simulated time of the round (s).
+        time: f32,
+        /// The controller active before.
+        from: String,
+        /// The controller active now.
+        to: String,
+        /// Why the round was held.
+        reason: crate::supervisor::RoundReason,
+    },
+    /// An event of the frame's physics step.
+    Physics(marionette_physics::PhysicsEvent),
 }
 
 /// Where the time of one [`Simulation::step`] went (wall clock, s).
@@ -187,6 +209,8 @@ impl Simulation {
             characters: Vec::new(),
             pushes: Vec::new(),
             last_timing: FrameTiming::default(),
+            events: Vec::new(),
+            switches_seen: Vec::new(),
         })
     }
 
@@ -309,7 +333,30 @@ impl Simulation {
     /// One frame: supervisors, pushes, physics.
     pub fn step(&mut self) -> Result<(), ControllerError> {
         let started = std::time::Instant::now();
+        self.events.clear();
         run_supervisors(&mut self.world, &self.physics, self.dt)?;
+        self.switches_seen.resize(self.characters.len(), 0);
+        for c in 0..self.characters.len() {
+            let sup = self
+                .world
+                .get::<&Supervisor>(self.characters[c])
+                .map_err(|_| {
+                    ControllerError::MissingEntity(format!("supervisor of character {c}"))
+                })?;
+            let switches = &sup.timeline().switches;
+            for r in switches.iter().skip(self.switches_seen[c]) {
+                self.events.push(SimEvent::Switched {
+                    character: c,
+                    time: r.time,
+                    from: r.previous.clone(),
+                    to: r.winner.clone(),
+                    reason: r.reason.clone(),
+                });
+            }
+            let n = switches.len();
+            drop(sup);
+            self.switches_seen[c] = n;
+        }
         for i in 0..self.pushes.len() {
             let push = self.pushes[i];
             let fraction = push.overlap(self.time, self.dt);
@@ -327,12 +374,39 @@ impl Simulation {
         self.pushes.retain(|p| p.start + p.duration > now);
         let controlled = std::time::Instant::now();
         self.physics.step(&mut self.world, self.dt)?;
+        self.events
+            .extend(self.physics.drain_events().map(SimEvent::Physics));
         self.last_timing = FrameTiming {
             controllers: (controlled - started).as_secs_f32(),
             physics: controlled.elapsed().as_secs_f32(),
         };
         self.time += self.dt;
         Ok(())
+    }
+
+    /// The events of the last frame, in order: controller switches (by character), then the
+    /// physics step's events (see [`marionette_physics::events`]), taking them out. Each
+    /// frame replaces the list.
+    ///
+    /// ```
+    /// use marionette_controllers::{ControllerRegistry, SceneFile, sim::SimEvent};
+    ///
+    /// let mut sim = SceneFile::single("humanoid", &["ragdoll", "balance"])
+    ///     .build(&ControllerRegistry::with_builtins())
+    ///     .unwrap();
+    /// sim.step().unwrap();
+    /// // The first frame hands the body from the ragdoll to balance.
+    /// let switches: Vec<_> = sim
+    ///     .drain_events()
+    ///     .filter_map(|e| match e {
+    ///         SimEvent::Switched { from, to, .. } => Some((from, to)),
+    ///         _ => None,
+    ///     })
+    ///     .collect();
+    /// assert_eq!(switches, [("ragdoll".to_owned(), "balance".to_owned())]);
+    /// ```
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, SimEvent> {
+        self.events.drain(..)
     }
 
     /// Where the time of the last [`step`](Self::step) went. Wall-clock figures for a
@@ -400,6 +474,12 @@ impl Simulation {
         }
         self.time = snapshot.time;
         self.pushes.clear();
+        self.events.clear();
+        self.switches_seen = snapshot
+            .supervisors
+            .iter()
+            .map(|s| s.timeline().switches.len())
+            .collect();
         Ok(())
     }
 

@@ -18,6 +18,7 @@ use crate::broadphase::{BroadPhase, UpdateStrategy};
 use crate::collider::Collider;
 use crate::components::{BodyKind, ExternalForce, RigidBody, Velocity};
 use crate::error::PhysicsError;
+use crate::events::{JointThresholds, PhysicsEvent, Touching};
 use crate::islands::Islands;
 use crate::joint::Joint;
 use crate::math::Pose;
@@ -162,6 +163,12 @@ pub(crate) struct Scratch {
     pub contact_of_constraint: Vec<u32>,
     pub joint_constraints: Vec<JointConstraint>,
     pub joint_entities: Vec<hecs::Entity>,
+    /// Event thresholds of each prepared joint.
+    pub joint_thresholds: Vec<JointThresholds>,
+    /// Whether each body was asleep when the step began (before anything woke it).
+    pub was_sleeping: Vec<bool>,
+    /// The touching pairs being built this step.
+    pub touching_next: Vec<Touching>,
     /// Jointed body pairs (dense ids) that do not collide, and the same as partner lists:
     /// body `i`'s partners are `partners[partner_start[i]..partner_start[i + 1]]`.
     pub jointed_pairs: Vec<(u64, u64)>,
@@ -206,6 +213,10 @@ pub struct PhysicsContext {
     pub(crate) islands: Islands,
     pub(crate) step_count: u64,
     pub(crate) matched_points: usize,
+    /// Pairs touching after the last step, sorted by key (for contact began / ended).
+    pub(crate) touching: Vec<Touching>,
+    /// Events not yet drained.
+    pub(crate) events: Vec<PhysicsEvent>,
     pub(crate) scratch: Scratch,
 }
 
@@ -230,6 +241,8 @@ impl PhysicsContext {
             islands: Islands::default(),
             step_count: 0,
             matched_points: 0,
+            touching: Vec::new(),
+            events: Vec::new(),
             scratch: Scratch::default(),
         }
     }
@@ -359,9 +372,170 @@ impl PhysicsContext {
             self.islands
                 .update_sleep(&mut self.scratch, world, dt, &settings);
         }
+        // 12. Events.
+        self.collect_events(world, h);
         self.step_count += 1;
         stats.timings.finish = lap();
         Ok(stats)
+    }
+
+    /// The events of the last step, in order (see [`crate::events`]), taking them out. Each
+    /// step replaces the list, so read it after every step; nothing piles up in a world whose
+    /// events nobody reads.
+    ///
+    /// ```
+    /// use marionette_physics::{PhysicsEvent, scenes};
+    ///
+    /// let mut scene = scenes::box_stack(1, 0.5); // a box on the ground
+    /// let mut began = 0;
+    /// for _ in 0..60 {
+    ///     scene.step(1.0 / 60.0).unwrap();
+    ///     for e in scene.context.drain_events() {
+    ///         if let PhysicsEvent::ContactBegan { impulse, .. } = e {
+    ///             assert!(impulse > 0.0);
+    ///             began += 1;
+    ///         }
+    ///     }
+    /// }
+    /// assert!(began >= 1);
+    /// ```
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, PhysicsEvent> {
+        self.events.drain(..)
+    }
+
+    /// The events of the last step not yet drained.
+    pub fn events(&self) -> &[PhysicsEvent] {
+        &self.events
+    }
+
+    /// Contacts ended and began, joint reports and breaks, wake and sleep changes of this step.
+    fn collect_events(&mut self, world: &mut hecs::World, h: f32) {
+        self.events.clear();
+        let s = &mut self.scratch;
+        // Contacts: the pairs touching now, against those touching after the last step.
+        let mut next = std::mem::take(&mut s.touching_next);
+        next.clear();
+        let mut began = Vec::new();
+        let dense = |e: hecs::Entity| {
+            s.dense_of
+                .get(e.id() as usize)
+                .copied()
+                .filter(|&d| (d as usize) < s.entities.len() && s.entities[d as usize] == e)
+        };
+        for c in &self.contacts {
+            let key = pair_key(c.entity_a, c.entity_b);
+            let (da, db) = (dense(c.entity_a), dense(c.entity_b));
+            let solved = da.is_some_and(|d| s.solved(d as usize))
+                || db.is_some_and(|d| s.solved(d as usize));
+            let touching = if solved {
+                c.impulses[..c.manifold.count as usize]
+                    .iter()
+                    .any(|p| p.step_normal > 0.0)
+            } else {
+                // Asleep or static: as it was.
+                self.touching.binary_search_by_key(&key, |t| t.key).is_ok()
+            };
+            // A mesh pair has one contact per part: the first touching one stands for it.
+            if !touching || next.last().is_some_and(|t: &Touching| t.key == key) {
+                continue;
+            }
+            let (entity_a, entity_b) = if c.entity_a.to_bits().get() == key.0 {
+                (c.entity_a, c.entity_b)
+            } else {
+                (c.entity_b, c.entity_a)
+            };
+            next.push(Touching {
+                key,
+                entity_a,
+                entity_b,
+            });
+            if self.touching.binary_search_by_key(&key, |t| t.key).is_err() {
+                let points = c.manifold.points();
+                let (mut best, mut total) = (0usize, 0.0f32);
+                for (k, p) in c.impulses[..points.len()].iter().enumerate() {
+                    total += p.step_normal;
+                    if p.step_normal > c.impulses[best].step_normal {
+                        best = k;
+                    }
+                }
+                // The manifold's normal points from its entity_a to its entity_b.
+                let normal = if entity_a == c.entity_a {
+                    c.manifold.normal
+                } else {
+                    -c.manifold.normal
+                };
+                began.push(PhysicsEvent::ContactBegan {
+                    entity_a,
+                    entity_b,
+                    point: points.get(best).map_or(Vec3::ZERO, |p| p.point),
+                    normal,
+                    impulse: total,
+                });
+            }
+        }
+        next.sort_unstable_by_key(|t| t.key);
+        for t in &self.touching {
+            if next.binary_search_by_key(&t.key, |n| n.key).is_err() {
+                self.events.push(PhysicsEvent::ContactEnded {
+                    entity_a: t.entity_a,
+                    entity_b: t.entity_b,
+                });
+            }
+        }
+        began.sort_by_key(|e| match e {
+            PhysicsEvent::ContactBegan {
+                entity_a, entity_b, ..
+            } => (entity_a.to_bits().get(), entity_b.to_bits().get()),
+            _ => (0, 0),
+        });
+        self.events.append(&mut began);
+        s.touching_next = std::mem::replace(&mut self.touching, next);
+
+        // Joints: force and torque from the last substep's impulses (joint entity order).
+        let inv_h = 1.0 / h.max(f32::MIN_POSITIVE);
+        for ((jc, &joint), t) in s
+            .joint_constraints
+            .iter()
+            .zip(&s.joint_entities)
+            .zip(&s.joint_thresholds)
+        {
+            if !t.any() {
+                continue;
+            }
+            let (force, torque) = jc.impulses.force_torque(inv_h);
+            if force > t.break_force || torque > t.break_torque {
+                if let Ok(mut j) = world.get::<&mut Joint>(joint) {
+                    j.broken = true;
+                }
+                self.events.push(PhysicsEvent::JointBroke {
+                    joint,
+                    force,
+                    torque,
+                });
+            } else if force > t.report_force {
+                self.events.push(PhysicsEvent::JointForce {
+                    joint,
+                    force,
+                    torque,
+                });
+            }
+        }
+
+        // Sleep: woken first, then put to sleep, each in entity order (dense order is).
+        for (i, (&was, &now)) in s.was_sleeping.iter().zip(&s.sleeping).enumerate() {
+            if s.kinds[i] == BodyKind::Dynamic && was && !now {
+                self.events.push(PhysicsEvent::Woke {
+                    body: s.entities[i],
+                });
+            }
+        }
+        for (i, (&was, &now)) in s.was_sleeping.iter().zip(&s.sleeping).enumerate() {
+            if s.kinds[i] == BodyKind::Dynamic && !was && now {
+                self.events.push(PhysicsEvent::Slept {
+                    body: s.entities[i],
+                });
+            }
+        }
     }
 
     /// Runs collision detection alone (validate, gather, broadphase, narrowphase) and
@@ -386,6 +560,7 @@ impl PhysicsContext {
         s.entities.clear();
         s.kinds.clear();
         s.sleeping.clear();
+        s.was_sleeping.clear();
         s.solver_bodies.clear();
         s.integration.clear();
         s.world_com.clear();
@@ -428,6 +603,7 @@ impl PhysicsContext {
                 s.dense_of.resize(index + 1, u32::MAX);
             }
             s.dense_of[index] = dense;
+            s.was_sleeping.push(body.sleep.sleeping);
             // A force or a velocity set by the user wakes a sleeping body.
             let pushed = force.is_some_and(|f| f.force != Vec3::ZERO || f.torque != Vec3::ZERO);
             if body.sleep.sleeping
@@ -519,7 +695,7 @@ impl PhysicsContext {
         s.partner_start.resize(n + 1, 0);
         s.jointed_pairs.clear();
         for joint in world.query::<&Joint>().iter() {
-            if !joint.collide_connected {
+            if !joint.collide_connected && !joint.broken {
                 let a = s.dense_of[joint.body_a.id() as usize];
                 let b = s.dense_of[joint.body_b.id() as usize];
                 s.jointed_pairs.push((a as u64, b as u64));
@@ -767,6 +943,7 @@ impl PhysicsContext {
 
         s.joint_constraints.clear();
         s.joint_entities.clear();
+        s.joint_thresholds.clear();
         // Joints in entity order too (see `gather`).
         let mut order = std::mem::take(&mut s.joint_order);
         order.clear();
@@ -782,6 +959,9 @@ impl PhysicsContext {
             let Some(joint) = joints.get(entity) else {
                 continue;
             };
+            if joint.broken {
+                continue;
+            }
             let (ia, ib) = (
                 s.dense_of[joint.body_a.id() as usize] as usize,
                 s.dense_of[joint.body_b.id() as usize] as usize,
@@ -809,6 +989,7 @@ impl PhysicsContext {
             jc.prepare_masses(&s.solver_bodies);
             s.joint_constraints.push(jc);
             s.joint_entities.push(entity);
+            s.joint_thresholds.push(JointThresholds::of(joint));
         }
         drop(joints);
         s.joint_order = order;

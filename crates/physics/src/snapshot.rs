@@ -12,6 +12,7 @@ use crate::collider::Collider;
 use crate::components::{ExternalForce, RigidBody, Velocity};
 use crate::context::{Contact, PhysicsContext};
 use crate::error::PhysicsError;
+use crate::events::Touching;
 use crate::joint::Joint;
 use crate::math::Pose;
 use crate::settings::Settings;
@@ -36,6 +37,7 @@ pub struct PhysicsSnapshot {
     contacts: Vec<Contact>,
     joint_impulses: Vec<(u64, JointImpulses)>,
     excluded_pairs: BTreeSet<(u64, u64)>,
+    touching: Vec<Touching>,
     step_count: u64,
     settings: Settings,
 }
@@ -97,6 +99,7 @@ impl PhysicsContext {
             contacts: self.contacts.clone(),
             joint_impulses: self.joint_impulses.clone(),
             excluded_pairs: self.excluded_pairs.clone(),
+            touching: self.touching.clone(),
             step_count: self.step_count,
             settings: self.settings,
         }
@@ -158,6 +161,9 @@ impl PhysicsContext {
         self.contacts = snapshot.contacts.clone();
         self.joint_impulses = snapshot.joint_impulses.clone();
         self.excluded_pairs = snapshot.excluded_pairs.clone();
+        self.touching = snapshot.touching.clone();
+        // Events belong to the run they happened in.
+        self.events.clear();
         self.step_count = snapshot.step_count;
         self.settings = snapshot.settings;
         Ok(())

@@ -169,6 +169,20 @@ pub fn validate_joint(
     for (k, axis) in joint.linear.iter().chain(joint.angular.iter()).enumerate() {
         check_axis(entity, NAMES[k], axis, k >= 3)?;
     }
+    for (what, threshold) in [
+        ("break force", joint.break_force),
+        ("break torque", joint.break_torque),
+        ("force report threshold", joint.report_force_above),
+    ] {
+        // Infinity is allowed (never); NaN and negatives are not.
+        if threshold.is_some_and(|t| t.is_nan() || t < 0.0) {
+            return Err(PhysicsError::InvalidJointLimit {
+                joint: entity,
+                axis: what,
+                reason: format!("{threshold:?} must be >= 0"),
+            });
+        }
+    }
     if let Some(d) = &joint.orientation_drive {
         let target_ok = d.target.is_finite()
             && d.target.length_squared() > 1e-12

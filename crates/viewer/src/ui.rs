@@ -103,6 +103,23 @@ impl ViewState {
             .follow_point(session)
             .unwrap_or(Vec3::new(0.0, 0.9, 0.0));
         self.camera = OrbitCamera::looking_at(target, facing);
+        // Several characters: look at their middle from far enough to see them all, and do
+        // not follow one of them.
+        let coms: Vec<Vec3> = (0..session.sim.characters.len())
+            .filter_map(|i| session.sim.supervisor(i).ok().map(|s| s.state().com))
+            .filter(|c| c.is_finite())
+            .collect();
+        if coms.len() > 1 {
+            let mean = coms.iter().copied().sum::<Vec3>() / coms.len() as f32;
+            let spread = coms
+                .iter()
+                .map(|c| Vec3::new(c.x - mean.x, 0.0, c.z - mean.z).length())
+                .fold(0.0f32, f32::max);
+            self.camera.target = Vec3::new(mean.x, target.y, mean.z);
+            self.camera.distance =
+                (self.camera.distance + 2.5 * spread).min(OrbitCamera::DISTANCE_RANGE.1);
+            self.camera.follow = false;
+        }
     }
 
     /// Reads the shown character's live bids and appends them to the timeline.

@@ -179,6 +179,18 @@ pub struct Joint {
     pub orientation_drive: Option<OrientationDrive>,
     /// Whether the two bodies still collide with each other (default false).
     pub collide_connected: bool,
+    /// The joint breaks when its constraint force passes this (N): it is marked
+    /// [`broken`](Self::broken) and a [`JointBroke`](crate::PhysicsEvent::JointBroke) event
+    /// is sent. `None`: unbreakable.
+    pub break_force: Option<f32>,
+    /// As [`break_force`](Self::break_force), for the constraint torque (N m).
+    pub break_torque: Option<f32>,
+    /// A [`JointForce`](crate::PhysicsEvent::JointForce) event is sent in every step whose
+    /// constraint force passes this (N). `None`: no reports.
+    pub report_force_above: Option<f32>,
+    /// Set when the joint broke: a broken joint is not solved and its bodies collide again.
+    /// Clear it to mend the joint.
+    pub broken: bool,
 }
 
 impl Joint {
@@ -199,6 +211,10 @@ impl Joint {
             swing_limit: SwingLimit::Pyramid,
             orientation_drive: None,
             collide_connected: false,
+            break_force: None,
+            break_torque: None,
+            report_force_above: None,
+            broken: false,
         }
     }
 
@@ -249,6 +265,19 @@ impl Joint {
     /// Builder: the swing limit shape.
     pub fn with_swing_limit(mut self, swing: SwingLimit) -> Self {
         self.swing_limit = swing;
+        self
+    }
+
+    /// Builder: break at a force (N) or a torque (N m) above these (`None`: never).
+    pub fn with_break_limits(mut self, force: Option<f32>, torque: Option<f32>) -> Self {
+        self.break_force = force;
+        self.break_torque = torque;
+        self
+    }
+
+    /// Builder: report the steps whose force passes `force` (N).
+    pub fn with_force_report(mut self, force: f32) -> Self {
+        self.report_force_above = Some(force);
         self
     }
 

@@ -48,6 +48,27 @@ pub struct JointImpulses {
 }
 
 impl JointImpulses {
+    /// Magnitudes of the constraint force (N) and torque (N m) these impulses of one substep
+    /// stand for, `inv_h` being 1 / the substep.
+    pub fn force_torque(&self, inv_h: f32) -> (f32, f32) {
+        let axis_sum = |rows: &[[f32; 3]; 3]| {
+            Vec3::new(
+                rows[0].iter().sum(),
+                rows[1].iter().sum(),
+                rows[2].iter().sum(),
+            )
+        };
+        // The per-axis rows act along the joint frame's axes, the blocks in the world; both
+        // are orthogonal sets, so the magnitudes add in quadrature within each set.
+        let force = (self.point.length_squared() + axis_sum(&self.linear).length_squared()).sqrt();
+        let torque = (self.rotation.length_squared()
+            + axis_sum(&self.angular).length_squared()
+            + self.cone * self.cone
+            + self.orientation.length_squared())
+        .sqrt();
+        (force * inv_h, torque * inv_h)
+    }
+
     /// True when every impulse is finite.
     pub fn is_finite(&self) -> bool {
         self.point.is_finite()
