@@ -49,6 +49,31 @@ impl ExternalForce {
     }
 }
 
+/// Where a kinematic body must be at the end of the next step: the step gives it the
+/// velocity that takes it there in `dt` (so what it pushes feels that velocity) and ends it
+/// exactly on the target. Ignored on dynamic and static bodies; kept until removed, so a body
+/// left with the same target stays put.
+///
+/// ```
+/// use marionette_physics::glam::Vec3;
+/// use marionette_physics::{KinematicTarget, PhysicsContext, Pose, RigidBody, Settings, Velocity};
+///
+/// let mut world = hecs::World::new();
+/// let platform = world.spawn((RigidBody::kinematic(), Pose::IDENTITY, Velocity::default()));
+/// let target = Pose::from_translation(Vec3::new(0.1, 0.0, 0.0));
+/// world.insert_one(platform, KinematicTarget { pose: target }).unwrap();
+/// let mut physics = PhysicsContext::new(Settings::default());
+/// physics.step(&mut world, 0.02).unwrap();
+/// assert!((world.get::<&Pose>(platform).unwrap().position.x - 0.1).abs() < 1e-6);
+/// // It moved at the velocity that implies: 0.1 m in 0.02 s.
+/// assert!((world.get::<&Velocity>(platform).unwrap().linear.x - 5.0).abs() < 1e-3);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KinematicTarget {
+    /// The body's pose at the end of the next step (world frame).
+    pub pose: Pose,
+}
+
 /// Sleep bookkeeping of a body.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SleepState {

@@ -16,12 +16,12 @@ use std::collections::BTreeSet;
 
 use crate::broadphase::{BroadPhase, UpdateStrategy};
 use crate::collider::Collider;
-use crate::components::{BodyKind, ExternalForce, RigidBody, Velocity};
+use crate::components::{BodyKind, ExternalForce, KinematicTarget, RigidBody, Velocity};
 use crate::error::PhysicsError;
 use crate::events::{JointThresholds, PhysicsEvent, Touching};
 use crate::islands::Islands;
 use crate::joint::Joint;
-use crate::math::Pose;
+use crate::math::{Pose, rotation_vector};
 use crate::narrowphase::{self, ContactManifold, MAX_MANIFOLD_POINTS};
 use crate::settings::Settings;
 use crate::shape::Aabb;
@@ -165,6 +165,8 @@ pub(crate) struct Scratch {
     pub joint_entities: Vec<hecs::Entity>,
     /// Event thresholds of each prepared joint.
     pub joint_thresholds: Vec<JointThresholds>,
+    /// Kinematic bodies with a target this step: dense id and the target pose.
+    pub kinematic_targets: Vec<(u32, Pose)>,
     /// Whether each body was asleep when the step began (before anything woke it).
     pub was_sleeping: Vec<bool>,
     /// The touching pairs being built this step.
@@ -586,15 +588,17 @@ impl PhysicsContext {
                 .map(|(e, _)| e),
         );
         order.sort_unstable_by_key(|e| e.to_bits());
+        s.kinematic_targets.clear();
         let mut view = world.view_mut::<(
             &mut RigidBody,
             &Pose,
             &Velocity,
             Option<&ExternalForce>,
             Option<&Collider>,
+            Option<&KinematicTarget>,
         )>();
         for &entity in &order {
-            let Some((body, pose, vel, force, collider)) = view.get_mut(entity) else {
+            let Some((body, pose, vel, force, collider, target)) = view.get_mut(entity) else {
                 continue;
             };
             let dense = s.entities.len() as u32;
@@ -625,8 +629,19 @@ impl PhysicsContext {
                     angular_acceleration = inv_inertia * f.torque;
                 }
             }
-            let (lin, ang) = match body.kind {
-                BodyKind::Static => (Vec3::ZERO, Vec3::ZERO),
+            let (lin, ang) = match (body.kind, target) {
+                (BodyKind::Static, _) => (Vec3::ZERO, Vec3::ZERO),
+                // The velocity that takes the body to its target in this step (none while
+                // only detecting contacts, dt = 0).
+                (BodyKind::Kinematic, Some(t)) if dt > 0.0 => {
+                    s.kinematic_targets.push((dense, t.pose));
+                    let target_rotation = t.pose.rotation.normalize();
+                    let target_com = t.pose.position + target_rotation * body.local_com();
+                    (
+                        (target_com - com) / dt,
+                        rotation_vector(target_rotation * rotation.conjugate()) / dt,
+                    )
+                }
                 _ => (vel.linear, vel.angular),
             };
             s.entities.push(entity);
@@ -1065,7 +1080,44 @@ impl PhysicsContext {
                 *f = ExternalForce::default();
             }
         }
+        // Kinematic bodies end exactly on their targets (integration would leave rounding).
+        for &(i, target) in &s.kinematic_targets {
+            if let Ok(mut pose) = world.get::<&mut Pose>(s.entities[i as usize]) {
+                *pose = Pose::new(target.position, target.rotation.normalize());
+            }
+        }
         solved
+    }
+
+    /// Makes `body` dynamic, kinematic or static between steps, and wakes it. Its velocity is
+    /// kept: a kinematic body that followed an animation becomes a dynamic one moving as the
+    /// animation did (a ragdoll from the hips down, say); a static body's velocity is zeroed.
+    ///
+    /// ```
+    /// use marionette_physics::{BodyKind, PhysicsContext, Pose, RigidBody, Velocity};
+    ///
+    /// let mut world = hecs::World::new();
+    /// let b = world.spawn((RigidBody::kinematic(), Pose::IDENTITY, Velocity::default()));
+    /// PhysicsContext::set_body_kind(&mut world, b, BodyKind::Dynamic).unwrap();
+    /// assert!(world.get::<&RigidBody>(b).unwrap().is_dynamic());
+    /// ```
+    ///
+    /// Errors: no such body.
+    pub fn set_body_kind(
+        world: &mut hecs::World,
+        body: hecs::Entity,
+        kind: BodyKind,
+    ) -> Result<(), PhysicsError> {
+        let (rb, vel) = world
+            .query_one_mut::<(&mut RigidBody, &mut Velocity)>(body)
+            .map_err(|_| PhysicsError::NoSuchBody(body))?;
+        rb.kind = kind;
+        rb.sleep.sleeping = false;
+        rb.sleep.idle_time = 0.0;
+        if kind == BodyKind::Static {
+            *vel = Velocity::default();
+        }
+        Ok(())
     }
 }
 

@@ -25,12 +25,13 @@ pub mod query;
 pub mod scenes;
 pub mod settings;
 pub mod shape;
+pub mod shape_query;
 pub mod snapshot;
 pub mod solver;
 pub mod validate;
 
 pub use collider::{Collider, CollisionFilter};
-pub use components::{BodyKind, ExternalForce, RigidBody, SleepState, Velocity};
+pub use components::{BodyKind, ExternalForce, KinematicTarget, RigidBody, SleepState, Velocity};
 pub use context::{Contact, PhysicsContext, PointImpulse, StageTimings, StepStats};
 pub use error::PhysicsError;
 pub use events::PhysicsEvent;

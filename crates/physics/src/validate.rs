@@ -13,6 +13,17 @@ pub fn validate_world(world: &hecs::World, dt: f32) -> Result<(), PhysicsError> 
     if !(dt.is_finite() && dt > 0.0) {
         return Err(PhysicsError::InvalidTimeStep(dt));
     }
+    for (entity, t) in world
+        .query::<(hecs::Entity, &crate::components::KinematicTarget)>()
+        .iter()
+    {
+        if !t.pose.is_finite() || t.pose.rotation.length_squared() < 1e-12 {
+            return Err(PhysicsError::NonFinite {
+                what: "kinematic target",
+                entity,
+            });
+        }
+    }
     for (entity, body, pose, vel, force, collider) in world
         .query::<(
             hecs::Entity,
@@ -30,6 +41,7 @@ pub fn validate_world(world: &hecs::World, dt: f32) -> Result<(), PhysicsError> 
                 entity,
             });
         }
+
         if !vel.linear.is_finite() {
             return Err(PhysicsError::NonFinite {
                 what: "linear velocity",
