@@ -129,8 +129,6 @@ impl Contact {
 /// Solver scratch: flat arrays indexed by dense body id, rebuilt each step.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Scratch {
-    /// Body entities sorted by id: the order bodies are gathered in.
-    pub body_order: Vec<hecs::Entity>,
     /// Joint entities sorted by id: the order joints are prepared in.
     pub joint_order: Vec<hecs::Entity>,
     pub entities: Vec<hecs::Entity>,
@@ -171,6 +169,8 @@ pub(crate) struct Scratch {
     pub was_sleeping: Vec<bool>,
     /// The touching pairs being built this step.
     pub touching_next: Vec<Touching>,
+    /// Contacts that began this step, before sorting.
+    pub began: Vec<PhysicsEvent>,
     /// Jointed body pairs (dense ids) that do not collide, and the same as partner lists:
     /// body `i`'s partners are `partners[partner_start[i]..partner_start[i + 1]]`.
     pub jointed_pairs: Vec<(u64, u64)>,
@@ -355,7 +355,7 @@ impl PhysicsContext {
         );
         stats.timings.solve = lap();
         // 9. Store impulses.
-        self.store_impulses();
+        self.store_impulses(world);
         // 10. Write back.
         stats.awake_bodies = self.write_back(world);
         stats.manifolds = self
@@ -417,7 +417,8 @@ impl PhysicsContext {
         // Contacts: the pairs touching now, against those touching after the last step.
         let mut next = std::mem::take(&mut s.touching_next);
         next.clear();
-        let mut began = Vec::new();
+        let mut began = std::mem::take(&mut s.began);
+        began.clear();
         let dense = |e: hecs::Entity| {
             s.dense_of
                 .get(e.id() as usize)
@@ -491,6 +492,7 @@ impl PhysicsContext {
             _ => (0, 0),
         });
         self.events.append(&mut began);
+        s.began = began;
         s.touching_next = std::mem::replace(&mut self.touching, next);
 
         // Joints: force and torque from the last substep's impulses (joint entity order).
@@ -523,7 +525,8 @@ impl PhysicsContext {
             }
         }
 
-        // Sleep: woken first, then put to sleep, each in entity order (dense order is).
+        // Sleep: woken first, then put to sleep, each in entity order.
+        let first_wake_event = self.events.len();
         for (i, (&was, &now)) in s.was_sleeping.iter().zip(&s.sleeping).enumerate() {
             if s.kinds[i] == BodyKind::Dynamic && was && !now {
                 self.events.push(PhysicsEvent::Woke {
@@ -538,6 +541,13 @@ impl PhysicsContext {
                 });
             }
         }
+        // Woke and Slept separately, by entity (dense ids follow query order).
+        let body_of = |e: &PhysicsEvent| match e {
+            PhysicsEvent::Woke { body } => (0, body.to_bits().get()),
+            PhysicsEvent::Slept { body } => (1, body.to_bits().get()),
+            _ => (2, 0),
+        };
+        self.events[first_wake_event..].sort_unstable_by_key(body_of);
     }
 
     /// Runs collision detection alone (validate, gather, broadphase, narrowphase) and
@@ -576,31 +586,22 @@ impl PhysicsContext {
         s.body_proxy.clear();
         s.bvh_aabbs.clear();
         s.bvh_proxy.clear();
-        // Bodies in entity order, not query order: query order follows hecs's archetypes,
-        // which change when a component is added or removed (a force, a snapshot restore), and
-        // the solver's order must depend on the scene alone.
-        let mut order = std::mem::take(&mut s.body_order);
-        order.clear();
-        order.extend(
-            world
-                .query_mut::<(hecs::Entity, &RigidBody)>()
-                .into_iter()
-                .map(|(e, _)| e),
-        );
-        order.sort_unstable_by_key(|e| e.to_bits());
+        // Bodies in query order: dense ids are only indices, nothing is summed or solved in
+        // their order (contacts are sorted by entity pair, joints by entity below), so the
+        // results do not depend on how hecs lays archetypes out.
         s.kinematic_targets.clear();
-        let mut view = world.view_mut::<(
-            &mut RigidBody,
-            &Pose,
-            &Velocity,
-            Option<&ExternalForce>,
-            Option<&Collider>,
-            Option<&KinematicTarget>,
-        )>();
-        for &entity in &order {
-            let Some((body, pose, vel, force, collider, target)) = view.get_mut(entity) else {
-                continue;
-            };
+        for (entity, body, pose, vel, force, collider, target) in world
+            .query_mut::<(
+                hecs::Entity,
+                &mut RigidBody,
+                &Pose,
+                &Velocity,
+                Option<&ExternalForce>,
+                Option<&Collider>,
+                Option<&KinematicTarget>,
+            )>()
+            .into_iter()
+        {
             let dense = s.entities.len() as u32;
             let index = entity.id() as usize;
             if s.dense_of.len() <= index {
@@ -698,7 +699,6 @@ impl PhysicsContext {
                 }
             }
         }
-        s.body_order = order;
     }
 
     fn find_candidate_pairs(&mut self, world: &hecs::World) {
@@ -959,7 +959,10 @@ impl PhysicsContext {
         s.joint_constraints.clear();
         s.joint_entities.clear();
         s.joint_thresholds.clear();
-        // Joints in entity order too (see `gather`).
+        // Joints in entity order: they are solved in this order, and hecs's query order
+        // follows archetypes, which change with the history of added and removed components
+        // (a snapshot restore, say). When the query order is already sorted (the usual
+        // case) the joints are read from the query itself; otherwise one lookup each.
         let mut order = std::mem::take(&mut s.joint_order);
         order.clear();
         order.extend(
@@ -968,25 +971,22 @@ impl PhysicsContext {
                 .iter()
                 .map(|(e, _)| e),
         );
-        order.sort_unstable_by_key(|e| e.to_bits());
-        let joints = world.view::<&Joint>();
-        for &entity in &order {
-            let Some(joint) = joints.get(entity) else {
-                continue;
-            };
+        let sorted = order.windows(2).all(|w| w[0].to_bits() < w[1].to_bits());
+        let joint_impulses = &self.joint_impulses;
+        let mut add = |entity: hecs::Entity, joint: &Joint| {
             if joint.broken {
-                continue;
+                return;
             }
             let (ia, ib) = (
                 s.dense_of[joint.body_a.id() as usize] as usize,
                 s.dense_of[joint.body_b.id() as usize] as usize,
             );
             if !(s.solved(ia) || s.solved(ib)) {
-                continue;
+                return;
             }
             let key = entity.to_bits().get();
-            let impulses = match self.joint_impulses.binary_search_by_key(&key, |(k, _)| *k) {
-                Ok(i) if settings.warm_starting => self.joint_impulses[i].1,
+            let impulses = match joint_impulses.binary_search_by_key(&key, |(k, _)| *k) {
+                Ok(i) if settings.warm_starting => joint_impulses[i].1,
                 _ => JointImpulses::default(),
             };
             let mut jc = JointConstraint::prepare(
@@ -1005,12 +1005,23 @@ impl PhysicsContext {
             s.joint_constraints.push(jc);
             s.joint_entities.push(entity);
             s.joint_thresholds.push(JointThresholds::of(joint));
+        };
+        if sorted {
+            for (entity, joint) in world.query::<(hecs::Entity, &Joint)>().iter() {
+                add(entity, joint);
+            }
+        } else {
+            order.sort_unstable_by_key(|e| e.to_bits());
+            for &entity in &order {
+                if let Ok(joint) = world.get::<&Joint>(entity) {
+                    add(entity, &joint);
+                }
+            }
         }
-        drop(joints);
         s.joint_order = order;
     }
 
-    fn store_impulses(&mut self) {
+    fn store_impulses(&mut self, world: &hecs::World) {
         let s = &self.scratch;
         for (c, &ci) in s.contact_constraints.iter().zip(&s.contact_of_constraint) {
             let contact = &mut self.contacts[ci as usize];
@@ -1043,8 +1054,20 @@ impl PhysicsContext {
             next.push((e.to_bits().get(), impulses));
         }
         next.sort_unstable_by_key(|(k, _)| *k);
+        // Joints not solved this step (asleep) keep their impulses; despawned or broken
+        // ones are forgotten, so the cache does not grow with churn.
+        let solved_count = next.len();
         for &(k, imp) in &self.joint_impulses {
-            if next.binary_search_by_key(&k, |(kk, _)| *kk).is_err() {
+            if next[..solved_count]
+                .binary_search_by_key(&k, |(kk, _)| *kk)
+                .is_ok()
+            {
+                continue;
+            }
+            let alive = hecs::Entity::from_bits(k)
+                .and_then(|e| world.get::<&Joint>(e).ok().map(|j| !j.broken))
+                .unwrap_or(false);
+            if alive {
                 next.push((k, imp));
             }
         }

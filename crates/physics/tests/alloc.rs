@@ -1,0 +1,79 @@
+//! Once the world has stopped changing, a step allocates nothing: every scratch array keeps
+//! its memory from step to step. A counting global allocator measures it (this test binary
+//! only).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use marionette_physics::glam::{Quat, Vec3};
+use marionette_physics::scenes::{self, HumanoidOptions};
+use marionette_physics::{PhysicsContext, Pose, Settings};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Three ragdolls in a heap, never sleeping (so every stage runs every step), powered joints
+/// (drives), joint force reports: after they settle, 120 steps allocate nothing.
+#[test]
+fn a_settled_heap_steps_without_allocating() {
+    let mut world = hecs::World::new();
+    scenes::spawn_ground(&mut world);
+    let options = HumanoidOptions {
+        powered: Some((2.0, 1.0)),
+        can_sleep: false,
+        ..HumanoidOptions::default()
+    };
+    for k in 0..3 {
+        let at = Pose::new(
+            Vec3::new(0.2 * k as f32, 0.6 + 0.5 * k as f32, 0.0),
+            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        );
+        let h = scenes::spawn_capsule_humanoid(&mut world, &at, options).unwrap();
+        for &j in &h.joints {
+            world
+                .get::<&mut marionette_physics::Joint>(j)
+                .unwrap()
+                .report_force_above = Some(1e6);
+        }
+    }
+    let mut physics = PhysicsContext::new(Settings {
+        sleeping: false,
+        ..Settings::default()
+    });
+    for _ in 0..600 {
+        physics.step(&mut world, 1.0 / 60.0).unwrap();
+        physics.drain_events().for_each(drop);
+    }
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+    for _ in 0..120 {
+        physics.step(&mut world, 1.0 / 60.0).unwrap();
+        physics.drain_events().for_each(drop);
+    }
+    COUNTING.store(false, Ordering::Relaxed);
+    let n = ALLOCATIONS.load(Ordering::Relaxed);
+    assert_eq!(n, 0, "{n} allocations in 120 steps of a settled world");
+}
