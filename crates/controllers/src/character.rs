@@ -201,6 +201,84 @@ impl Character {
         Ok(())
     }
 
+    /// Puts the character in frame `(clip, time)` of `model`, placed in the world by
+    /// `placement` (the model's origin and facing), moving as the animation moves it plus
+    /// the placement's own motion: `velocity` is the placement's linear velocity (m/s) and
+    /// angular velocity (rad/s, about the placement's origin), both world frame. So a running
+    /// character handed to the ragdoll when it is shot keeps its momentum instead of dropping
+    /// straight down. Velocities come from the poses at `time - h` and `time`, h = 1/480 s
+    /// (the animation's own velocity to well under 1 % for motion slower than h allows).
+    /// Refreshes the contacts.
+    ///
+    /// Errors: no animation of that name, a pose the rig refuses, a non-finite time, pose or
+    /// velocity.
+    #[allow(clippy::too_many_arguments)]
+    pub fn place_in_motion(
+        &self,
+        world: &mut hecs::World,
+        physics: &mut PhysicsContext,
+        settings: &RagdollSettings,
+        model: &marionette_rig::SkinnedModel,
+        (clip, time): (&str, f32),
+        placement: &Pose,
+        (linear, angular): (Vec3, Vec3),
+    ) -> Result<(), ControllerError> {
+        if !(time.is_finite() && placement.is_finite() && linear.is_finite() && angular.is_finite())
+        {
+            return Err(ControllerError::config(format!(
+                "placing in motion at {time} s, {placement:?}, velocity {linear} / {angular}: \
+                 every number must be finite"
+            )));
+        }
+        let index = model
+            .animations
+            .iter()
+            .position(|a| a.name == clip)
+            .ok_or_else(|| {
+                ControllerError::config(format!("the model has no animation '{clip}'"))
+            })?;
+        const H: f32 = 1.0 / 480.0;
+        let current = marionette_rig::animation::pose_at(model, index, time);
+        let previous = marionette_rig::animation::pose_at(model, index, time - H);
+        // Where the placement was h ago: back along its velocity and rotation.
+        let turn = Quat::from_scaled_axis(-angular * H);
+        let placement_previous = Pose::new(
+            placement.position - linear * H,
+            (turn * placement.rotation).normalize(),
+        );
+        marionette_rig::ragdoll::place_in_motion(
+            world,
+            &self.ragdoll,
+            settings,
+            (&previous, &placement_previous),
+            (&current, placement),
+            H,
+        )?;
+        physics.detect_contacts(world)?;
+        Ok(())
+    }
+
+    /// Scales gravity on every body of the character (1: normal; 0: weightless). Errors: a
+    /// scale that is not finite, a missing body.
+    pub fn set_gravity_scale(
+        &self,
+        world: &mut hecs::World,
+        scale: f32,
+    ) -> Result<(), ControllerError> {
+        if !scale.is_finite() {
+            return Err(ControllerError::config(format!(
+                "gravity scale {scale} is not finite"
+            )));
+        }
+        for (i, &e) in self.bodies.iter().enumerate() {
+            world
+                .get::<&mut marionette_physics::RigidBody>(e)
+                .map_err(|_| ControllerError::MissingEntity(self.part_names[i].clone()))?
+                .gravity_scale = scale;
+        }
+        Ok(())
+    }
+
     /// Wraps a ragdoll already spawned from `settings`.
     ///
     /// Errors: an entity of the ragdoll is missing from `world`, or the ragdoll does not match

@@ -286,6 +286,40 @@ pub fn place_in_pose_with_velocity(
     Ok(())
 }
 
+/// As [`place_in_pose_with_velocity`] for a model that also moves in the world: the pose
+/// `previous` placed by `placement_previous`, then `current` placed by `placement_current`
+/// `dt` seconds later. Each body gets the pose of `current` and the velocity that carries it
+/// between the two, so the velocities hold the animation's motion and the placement's (a
+/// running character's root motion, or the game's character controller moving it).
+///
+/// Errors: as [`place_in_pose_with_velocity`].
+#[allow(clippy::too_many_arguments)]
+pub fn place_in_motion(
+    world: &mut hecs::World,
+    ragdoll: &Ragdoll,
+    settings: &RagdollSettings,
+    (previous, placement_previous): (&[Mat4], &Pose),
+    (current, placement_current): (&[Mat4], &Pose),
+    dt: f32,
+) -> Result<(), RigError> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(RigError::settings(
+            settings.source.as_str(),
+            format!("time step {dt} s between poses must be finite and positive"),
+        ));
+    }
+    let before = poses_from_skeleton(ragdoll, settings, previous, placement_previous)?;
+    let after = poses_from_skeleton(ragdoll, settings, current, placement_current)?;
+    for (i, (p0, p1)) in before.into_iter().zip(after).enumerate() {
+        let part = &settings.parts[i];
+        let linear = (p1.transform_point(part.local_com) - p0.transform_point(part.local_com)) / dt;
+        let angular = rotation_vector((p1.rotation * p0.rotation.inverse()).normalize()) / dt;
+        let v = Velocity { linear, angular };
+        set_state(world, ragdoll.bodies[i], &part.name, settings, p1, v)?;
+    }
+    Ok(())
+}
+
 fn poses_from_skeleton(
     ragdoll: &Ragdoll,
     settings: &RagdollSettings,
