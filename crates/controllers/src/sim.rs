@@ -221,6 +221,100 @@ impl Simulation {
         self.characters.len() - 1
     }
 
+    /// Spawns a character standing on the floor at `floor_y` between steps, at `position`
+    /// (x, z) facing `facing` (rad about +Y), supervised by `default` (the fallback, usually
+    /// the ragdoll) and `others` with their weights; returns its index. The other
+    /// characters' indices and every entity handle stay as they were.
+    ///
+    /// ```
+    /// use marionette_controllers::scene::load_model;
+    /// use marionette_controllers::{ControllerRegistry, SceneFile};
+    /// use marionette_physics::glam::Vec2;
+    ///
+    /// let registry = ControllerRegistry::with_builtins();
+    /// let mut sim = SceneFile::single("humanoid", &["ragdoll", "balance"]).build(&registry).unwrap();
+    /// sim.run_for(0.5).unwrap();
+    /// let (_, settings) = load_model("humanoid", None, None).unwrap();
+    /// let empty = toml::Table::new();
+    /// let i = sim
+    ///     .spawn_character(
+    ///         "late",
+    ///         &settings,
+    ///         0.0,
+    ///         Vec2::new(2.0, 0.0),
+    ///         0.0,
+    ///         registry.create("ragdoll", &empty).unwrap(),
+    ///         vec![(registry.create("balance", &empty).unwrap(), 1.0)],
+    ///     )
+    ///     .unwrap();
+    /// assert_eq!(i, 1);
+    /// sim.run_for(0.5).unwrap();
+    /// assert_eq!(sim.supervisor(1).unwrap().active_name(), "balance");
+    /// sim.despawn_character(0).unwrap();
+    /// assert_eq!(sim.characters.len(), 1);
+    /// sim.run_for(0.5).unwrap();
+    /// ```
+    ///
+    /// Errors: the rig refuses the settings, a controller name appears twice.
+    #[allow(clippy::too_many_arguments)]
+    pub fn spawn_character(
+        &mut self,
+        name: &str,
+        settings: &marionette_rig::RagdollSettings,
+        floor_y: f32,
+        position: glam::Vec2,
+        facing: f32,
+        default: Box<dyn crate::Controller>,
+        others: Vec<(Box<dyn crate::Controller>, f32)>,
+    ) -> Result<usize, ControllerError> {
+        let character = crate::Character::spawn_standing(
+            name,
+            &mut self.world,
+            &mut self.physics,
+            settings,
+            floor_y,
+            position,
+            facing,
+        )?;
+        let mut sup = Supervisor::new(character, default);
+        for (c, w) in others {
+            sup.add(c, w)?;
+        }
+        Ok(self.add_character(sup))
+    }
+
+    /// Removes character `i` between steps: its supervisor, bodies and joints, and its
+    /// scheduled pushes. Later characters move down one index; every other entity handle
+    /// stays valid. The contacts of its bodies end (with events) at the next step.
+    ///
+    /// Errors: no character `i`.
+    pub fn despawn_character(&mut self, i: usize) -> Result<(), ControllerError> {
+        let e = *self
+            .characters
+            .get(i)
+            .ok_or_else(|| ControllerError::config(format!("no character {i}")))?;
+        let (bodies, joints) = {
+            let sup = self.supervisor(i)?;
+            let ch = sup.character();
+            (ch.bodies.clone(), ch.joints.clone())
+        };
+        for x in joints.into_iter().chain(bodies).chain([e]) {
+            // Already gone (the game despawned a part itself): nothing to do.
+            let _ = self.world.despawn(x);
+        }
+        self.characters.remove(i);
+        if i < self.switches_seen.len() {
+            self.switches_seen.remove(i);
+        }
+        self.pushes.retain(|p| p.character != i);
+        for p in &mut self.pushes {
+            if p.character > i {
+                p.character -= 1;
+            }
+        }
+        Ok(())
+    }
+
     /// The supervisor of character `i`.
     pub fn supervisor(&self, i: usize) -> Result<hecs::Ref<'_, Supervisor>, ControllerError> {
         let e = *self
