@@ -22,7 +22,55 @@ pub struct JointDrives {
     pub orientation: Option<OrientationDrive>,
 }
 
+/// A drive as it acts in a character's time running `s` times the world's: springs
+/// `s` times faster (stiffness x s^2, damping x s), target velocities x s, force limits x s^2.
+pub fn time_scaled_drive(d: marionette_physics::Drive, s: f32) -> marionette_physics::Drive {
+    marionette_physics::Drive {
+        target_position: d.target_position,
+        target_velocity: d.target_velocity * s,
+        spring: time_scaled_spring(d.spring, s),
+        max_force: d.max_force * s * s,
+    }
+}
+
+/// An orientation drive in a character's time running `s` times the world's (see
+/// [`time_scaled_drive`]).
+pub fn time_scaled_orientation(d: OrientationDrive, s: f32) -> OrientationDrive {
+    OrientationDrive {
+        target: d.target,
+        target_angular_velocity: d.target_angular_velocity * s,
+        spring: time_scaled_spring(d.spring, s),
+        max_torque: d.max_torque * s * s,
+    }
+}
+
+fn time_scaled_spring(spring: marionette_physics::Spring, s: f32) -> marionette_physics::Spring {
+    use marionette_physics::Spring;
+    match spring {
+        Spring::Frequency {
+            hertz,
+            damping_ratio,
+        } => Spring::Frequency {
+            hertz: hertz * s,
+            damping_ratio,
+        },
+        Spring::Stiffness { stiffness, damping } => Spring::Stiffness {
+            stiffness: stiffness * s * s,
+            damping: damping * s,
+        },
+    }
+}
+
 impl JointDrives {
+    /// These drives in a character's time running `s` times the world's.
+    pub fn time_scaled(&self, s: f32) -> JointDrives {
+        JointDrives {
+            linear: self.linear.map(|d| d.map(|d| time_scaled_drive(d, s))),
+            angular: self.angular.map(|d| d.map(|d| time_scaled_drive(d, s))),
+            orientation: self.orientation.map(|d| time_scaled_orientation(d, s)),
+        }
+    }
+
     /// The drives of a joint component.
     pub fn of(joint: &Joint) -> Self {
         JointDrives {

@@ -104,6 +104,7 @@ pub struct ControlContext<'w> {
     goal: &'w Goal,
     controller: &'w str,
     applied: Vec<(hecs::Entity, Vec3, Vec3)>,
+    time_scale: f32,
 }
 
 impl<'w> ControlContext<'w> {
@@ -124,7 +125,22 @@ impl<'w> ControlContext<'w> {
             goal,
             controller,
             applied: Vec::new(),
+            time_scale: 1.0,
         }
+    }
+
+    /// The context of a character whose time runs `s` times the world's (see
+    /// [`Supervisor::set_time_scale`](crate::Supervisor::set_time_scale)): what the
+    /// controller writes is turned into world terms — drives through
+    /// [`crate::character::time_scaled_drive`], forces and torques x s^2.
+    pub fn with_time_scale(mut self, s: f32) -> Self {
+        self.time_scale = s;
+        self
+    }
+
+    /// How fast the character's time runs against the world's (1: the same).
+    pub fn time_scale(&self) -> f32 {
+        self.time_scale
     }
 
     /// The forces and torques this context added: `(body entity, force, torque)`.
@@ -224,6 +240,8 @@ impl<'w> ControlContext<'w> {
             let name = self.character.joint_name(joint).to_owned();
             return Err(self.non_finite(format!("orientation drive on '{name}'")));
         }
+        let s = self.time_scale;
+        let drive = drive.map(|d| crate::character::time_scaled_orientation(d, s));
         self.with_joint(joint, |j| j.orientation_drive = drive)
     }
 
@@ -243,6 +261,8 @@ impl<'w> ControlContext<'w> {
         {
             return Err(self.non_finite(format!("drive on joint {joint} axis {axis}")));
         }
+        let s = self.time_scale;
+        let drive = drive.map(|d| crate::character::time_scaled_drive(d, s));
         self.with_joint(joint, |j| j.angular[axis].drive = drive)
     }
 
@@ -297,6 +317,9 @@ impl<'w> ControlContext<'w> {
 
     fn add_force(&mut self, part: usize, force: Vec3, torque: Vec3) -> Result<(), ControllerError> {
         let e = self.part_entity(part)?;
+        // In the character's time a force acts s^2 as hard per world second squared.
+        let s2 = self.time_scale * self.time_scale;
+        let (force, torque) = (force * s2, torque * s2);
         add_external_force(self.world, e, force, torque)
             .map_err(|_| ControllerError::MissingEntity(self.character.part_names[part].clone()))?;
         self.applied.push((e, force, torque));

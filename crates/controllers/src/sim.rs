@@ -283,6 +283,27 @@ impl Simulation {
         Ok(self.add_character(sup))
     }
 
+    /// Sets character `i`'s time scale (see [`Supervisor::set_time_scale`]). Errors: no
+    /// character `i`, a bad scale.
+    pub fn set_time_scale(&mut self, i: usize, s: f32) -> Result<(), ControllerError> {
+        let e = *self
+            .characters
+            .get(i)
+            .ok_or_else(|| ControllerError::config(format!("no character {i}")))?;
+        // The supervisor needs the world mutably: take it out and put it back.
+        let mut sup = {
+            let mut s = self.world.get::<&mut Supervisor>(e).map_err(|_| {
+                ControllerError::MissingEntity(format!("supervisor of character {i}"))
+            })?;
+            std::mem::take(&mut *s)
+        };
+        let result = sup.set_time_scale(&mut self.world, s);
+        if let Ok(mut slot) = self.world.get::<&mut Supervisor>(e) {
+            *slot = sup;
+        }
+        result
+    }
+
     /// Removes character `i` between steps: its supervisor, bodies and joints, and its
     /// scheduled pushes. Later characters move down one index; every other entity handle
     /// stays valid. The contacts of its bodies end (with events) at the next step.

@@ -262,7 +262,7 @@ pub fn convex_hull_2d(points: &[Vec2]) -> Vec<Vec2> {
 /// Everything a controller reads about its character, updated once per frame.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CharacterState {
-    /// Simulated time (s).
+    /// Simulated time of the character (s): world time times its time scale.
     pub time: f32,
     /// Total mass (kg).
     pub mass: f32,
@@ -316,6 +316,9 @@ pub struct CharacterState {
     pub body_coms: Vec<Vec3>,
     /// Whether `com_acceleration` has a previous velocity to differ from.
     pub has_history: bool,
+    /// The character's time scale (`None`: 1). Velocities, accelerations and the ground
+    /// reaction force are reported in the character's time.
+    time_scale: Option<f32>,
     /// Pelvis up axis at the bind pose in the pelvis's body frame.
     pelvis_up_local: Option<Vec3>,
 }
@@ -329,8 +332,20 @@ impl CharacterState {
         v
     }
 
+    /// How fast the character's time runs against the world's (1 unless set).
+    pub fn time_scale(&self) -> f32 {
+        self.time_scale.unwrap_or(1.0)
+    }
+
+    /// Sets the character's time scale (the supervisor does, see
+    /// [`Supervisor::set_time_scale`](crate::Supervisor::set_time_scale)).
+    pub fn set_time_scale(&mut self, s: f32) {
+        self.time_scale = Some(s);
+    }
+
     /// Recomputes the state from the world and the physics context's last contacts. `dt` is
-    /// the time since the last update (the last step), used for the acceleration.
+    /// the time since the last update (the last step) in the character's time, used for the
+    /// acceleration.
     pub fn update(
         &mut self,
         character: &Character,
@@ -340,6 +355,8 @@ impl CharacterState {
         dt: f32,
     ) -> Result<(), ControllerError> {
         let n = character.bodies.len();
+        // World velocities to the character's time.
+        let inv_s = 1.0 / self.time_scale();
         self.body_poses.clear();
         self.body_velocities.clear();
         self.body_coms.clear();
@@ -348,7 +365,11 @@ impl CharacterState {
             let missing = || ControllerError::MissingEntity(character.part_names[i].clone());
             let body = world.get::<&RigidBody>(e).map_err(|_| missing())?;
             let pose = *world.get::<&Pose>(e).map_err(|_| missing())?;
-            let vel = *world.get::<&Velocity>(e).map_err(|_| missing())?;
+            let world_vel = *world.get::<&Velocity>(e).map_err(|_| missing())?;
+            let vel = Velocity {
+                linear: world_vel.linear * inv_s,
+                angular: world_vel.angular * inv_s,
+            };
             let com = body.world_com(&pose);
             let m = body.mass();
             mass += m;
@@ -453,7 +474,13 @@ impl CharacterState {
         self.non_foot_contacts.sort_unstable();
         self.centre_of_pressure = (cop_weight > 0.0).then(|| cop_sum / cop_weight);
         // The impulses transmitted over the whole last step, over its length.
-        self.ground_reaction_force = if dt > 0.0 { impulse / dt } else { Vec3::ZERO };
+        // dt is the character's; a world force is s^2 the character's.
+        let s = self.time_scale();
+        self.ground_reaction_force = if dt > 0.0 {
+            impulse / (dt * s)
+        } else {
+            Vec3::ZERO
+        };
         // The contact patch of a foot is every vertex of its shape within
         // SUPPORT_CONTACT_DISTANCE of the ground under it: the manifold keeps at most four
         // points, which may miss the heel or the toe the foot stands on.

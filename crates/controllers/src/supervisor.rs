@@ -18,7 +18,7 @@
 use std::collections::VecDeque;
 
 use glam::Vec3;
-use marionette_physics::{Joint, PhysicsContext};
+use marionette_physics::{Joint, PhysicsContext, RigidBody, Velocity};
 use serde::Serialize;
 
 use crate::character::{Character, JointDrives};
@@ -242,6 +242,8 @@ pub struct Supervisor {
     timeline: Timeline,
     errors: Vec<String>,
     dt_last: f32,
+    /// The character's time runs this many times as fast as the world's.
+    time_scale: f32,
     started: bool,
     last_applied: Vec<(hecs::Entity, Vec3, Vec3)>,
     blend: Option<Blend>,
@@ -281,6 +283,7 @@ impl Default for Supervisor {
             timeline: Timeline::default(),
             errors: vec![],
             dt_last: 0.0,
+            time_scale: 1.0,
             started: false,
             last_applied: vec![],
             blend: None,
@@ -434,7 +437,10 @@ impl Supervisor {
             ));
         }
         let gravity = physics.settings.gravity;
+        // Everything below runs in the character's time.
+        let dt = dt * self.time_scale;
         let since = if self.started { self.dt_last } else { 0.0 };
+        self.state.set_time_scale(self.time_scale);
         self.state
             .update(&self.character, world, physics, gravity, since)?;
         self.started = true;
@@ -498,6 +504,72 @@ impl Supervisor {
         Ok(())
     }
 
+    /// How fast this character's time runs against the world's (1: the same).
+    pub fn time_scale(&self) -> f32 {
+        self.time_scale
+    }
+
+    /// Runs this character's time `s` times as fast as the world's (0.5: slow motion), from
+    /// now on, while the rest of the world keeps its pace. Its bodies keep their motion in
+    /// the character's time: velocities and damping x s / s_old, gravity x (s / s_old)^2;
+    /// the drives on its joints (and the baseline the supervisor restores) are rescaled the
+    /// same way, and what its controllers write afterwards is too (drive springs s times
+    /// faster, forces and torques x s^2, their `dt` x s, the state they read in their time).
+    /// Contacts with the rest of the world act in world time: a slowed character hit by a
+    /// full-speed one is hit at full speed. The hand-over blend of a switch in progress keeps
+    /// the drives it saved.
+    ///
+    /// ```
+    /// use marionette_controllers::{ControllerRegistry, SceneFile};
+    ///
+    /// let mut sim = SceneFile::single("humanoid", &["ragdoll", "balance"])
+    ///     .build(&ControllerRegistry::with_builtins())
+    ///     .unwrap();
+    /// sim.run_for(0.5).unwrap();
+    /// sim.set_time_scale(0, 0.5).unwrap();
+    /// sim.run_for(2.0).unwrap();
+    /// let sup = sim.supervisor(0).unwrap();
+    /// assert_eq!(sup.active_name(), "balance");
+    /// assert!(sup.state().com.y > 0.9);
+    /// ```
+    ///
+    /// Errors: a scale that is not finite and positive (or above 100), a missing entity.
+    pub fn set_time_scale(
+        &mut self,
+        world: &mut hecs::World,
+        s: f32,
+    ) -> Result<(), ControllerError> {
+        if !(s.is_finite() && s > 0.0 && s <= 100.0) {
+            return Err(ControllerError::config(format!(
+                "time scale {s}: must be finite, positive and at most 100"
+            )));
+        }
+        let r = s / self.time_scale;
+        for (i, &e) in self.character.bodies.iter().enumerate() {
+            let (body, vel) = world
+                .query_one_mut::<(&mut RigidBody, &mut Velocity)>(e)
+                .map_err(|_| {
+                    ControllerError::MissingEntity(self.character.part_names[i].clone())
+                })?;
+            vel.linear *= r;
+            vel.angular *= r;
+            body.gravity_scale *= r * r;
+            body.linear_damping *= r;
+            body.angular_damping *= r;
+        }
+        for (j, &e) in self.character.joints.iter().enumerate() {
+            let mut joint = world
+                .get::<&mut Joint>(e)
+                .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
+            JointDrives::of(&joint).time_scaled(r).write_to(&mut joint);
+        }
+        for b in &mut self.character.baseline_drives {
+            *b = b.time_scaled(r);
+        }
+        self.time_scale = s;
+        Ok(())
+    }
+
     /// Every controller's bid at this moment, as a round held now would see it (cooldowns
     /// included), in registration order: for a display that shows the bids live, also
     /// between rounds. Reads only; the simulation does not change.
@@ -537,6 +609,7 @@ impl Supervisor {
             &self.goal,
             self.slots[slot].controller.name(),
         )
+        .with_time_scale(self.time_scale)
     }
 
     /// Runs `f` on controller `slot` with its context (the borrow split the trait's mutable
@@ -553,11 +626,13 @@ impl Supervisor {
             character,
             state,
             goal,
+            time_scale,
             ..
         } = self;
         let controller = slots[slot].controller.as_mut();
         let name = controller.name().to_owned();
-        let mut ctx = ControlContext::new(world, physics, character, state, goal, &name);
+        let mut ctx = ControlContext::new(world, physics, character, state, goal, &name)
+            .with_time_scale(*time_scale);
         f(controller, &mut ctx)
     }
 
@@ -776,6 +851,7 @@ impl Supervisor {
             timeline: self.timeline.clone(),
             errors: self.errors.clone(),
             dt_last: self.dt_last,
+            time_scale: self.time_scale,
             started: self.started,
             last_applied: self.last_applied.clone(),
             blend: self.blend.clone(),

@@ -190,3 +190,86 @@ fn kinematic_parts_and_gravity_scale() {
     );
     assert!(ch.set_gravity_scale(&mut world, f32::NAN).is_err());
 }
+
+fn com_height(sim: &marionette_controllers::Simulation) -> f32 {
+    sim.supervisor(0).unwrap().state().com.y
+}
+
+/// A limp ragdoll in slow motion (time scale 0.5) falls as the same ragdoll at full speed,
+/// at half the pace: its COM height at world time 2t follows the full-speed one's at t. The
+/// contact and joint softness are world-time constants, so in the slowed character's time they
+/// act differently and the two falls drift apart by about one frame of motion: within
+/// |v_com| dt + 5 mm until the body reaches the floor (0.5 s); after that the collapse on the
+/// floor is chaotic, and both only have to lie on it.
+#[test]
+fn a_slowed_ragdoll_falls_at_half_the_pace() {
+    use marionette_controllers::{ControllerRegistry, SceneFile};
+    let build = || {
+        SceneFile::single("humanoid", &["ragdoll"])
+            .build(&ControllerRegistry::with_builtins())
+            .unwrap()
+    };
+    let (mut full, mut slow) = (build(), build());
+    slow.set_time_scale(0, 0.5).unwrap();
+    for k in 1..=30 {
+        full.step().unwrap();
+        slow.step().unwrap();
+        slow.step().unwrap();
+        let d = (com_height(&full) - com_height(&slow)).abs();
+        let speed = full.supervisor(0).unwrap().state().com_velocity.length();
+        assert!(
+            d <= speed * full.dt + 0.005,
+            "frame {k}: {d} m apart at {speed} m/s"
+        );
+    }
+    for _ in 0..60 {
+        full.step().unwrap();
+        slow.step().unwrap();
+        slow.step().unwrap();
+    }
+    assert!(
+        com_height(&full) < 0.35 && com_height(&slow) < 0.35,
+        "both fell"
+    );
+    // The slowed character reports its state in its own time: the velocity the state reads
+    // at the start of a frame is the world's over 0.5.
+    let pelvis_entity = {
+        let sup = slow.supervisor(0).unwrap();
+        sup.character().bodies[sup.character().require_part("pelvis").unwrap()]
+    };
+    slow.world
+        .get::<&mut Velocity>(pelvis_entity)
+        .unwrap()
+        .linear = Vec3::new(0.3, 0.0, 0.0);
+    slow.step().unwrap();
+    let sup = slow.supervisor(0).unwrap();
+    let pelvis = sup.character().require_part("pelvis").unwrap();
+    let read = sup.state().body_velocities[pelvis].linear;
+    assert!((read - Vec3::new(0.6, 0.0, 0.0)).length() < 1e-5, "{read}");
+    drop(sup);
+    assert!(slow.set_time_scale(0, 0.0).is_err());
+    assert!(slow.set_time_scale(0, f32::NAN).is_err());
+}
+
+/// Balance keeps standing in slow motion and sped up: 10 s of world time at 0.5 and at 2,
+/// no switch away from balance, the COM stays up.
+#[test]
+fn balance_stands_at_other_time_scales() {
+    use marionette_controllers::{ControllerRegistry, SceneFile};
+    for s in [0.5, 2.0] {
+        let mut sim = SceneFile::single("humanoid", &["ragdoll", "balance"])
+            .build(&ControllerRegistry::with_builtins())
+            .unwrap();
+        sim.run_for(0.5).unwrap();
+        sim.set_time_scale(0, s).unwrap();
+        sim.run_for(10.0).unwrap();
+        let sup = sim.supervisor(0).unwrap();
+        assert_eq!(sup.active_name(), "balance", "time scale {s}");
+        assert_eq!(sup.timeline().switches.len(), 1, "time scale {s}");
+        assert!(
+            sup.state().com.y > 0.95,
+            "time scale {s}: COM {}",
+            sup.state().com.y
+        );
+    }
+}
