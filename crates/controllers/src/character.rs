@@ -201,17 +201,7 @@ impl Character {
                 "the pose time {time} s is not finite"
             )));
         }
-        let index = model
-            .animations
-            .iter()
-            .position(|a| a.name == clip)
-            .ok_or_else(|| {
-                let names: Vec<&str> = model.animations.iter().map(|a| a.name.as_str()).collect();
-                ControllerError::config(format!(
-                    "the model has no animation '{clip}' (it has: {})",
-                    names.join(", ")
-                ))
-            })?;
+        let index = clip_index(model, clip)?;
         let root = *world
             .get::<&Pose>(self.bodies[0])
             .map_err(|_| ControllerError::MissingEntity(self.part_names[0].clone()))?;
@@ -278,13 +268,7 @@ impl Character {
                  every number must be finite"
             )));
         }
-        let index = model
-            .animations
-            .iter()
-            .position(|a| a.name == clip)
-            .ok_or_else(|| {
-                ControllerError::config(format!("the model has no animation '{clip}'"))
-            })?;
+        let index = clip_index(model, clip)?;
         const H: f32 = 1.0 / 480.0;
         let current = marionette_rig::animation::pose_at(model, index, time);
         let previous = marionette_rig::animation::pose_at(model, index, time - H);
@@ -504,4 +488,19 @@ pub fn lowest_point(settings: &RagdollSettings) -> f32 {
         }
     }
     if lowest.is_finite() { lowest } else { 0.0 }
+}
+
+/// The index of the animation named `clip`, or an error that lists the model's animations.
+fn clip_index(model: &marionette_rig::SkinnedModel, clip: &str) -> Result<usize, ControllerError> {
+    model
+        .animations
+        .iter()
+        .position(|a| a.name == clip)
+        .ok_or_else(|| {
+            let names: Vec<&str> = model.animations.iter().map(|a| a.name.as_str()).collect();
+            ControllerError::config(format!(
+                "the model has no animation '{clip}' (it has: {})",
+                names.join(", ")
+            ))
+        })
 }

@@ -268,22 +268,14 @@ pub fn place_in_pose_with_velocity(
     dt: f32,
     placement: &Pose,
 ) -> Result<(), RigError> {
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(RigError::settings(
-            settings.source.as_str(),
-            format!("time step {dt} s between poses must be finite and positive"),
-        ));
-    }
-    let before = poses_from_skeleton(ragdoll, settings, previous, placement)?;
-    let after = poses_from_skeleton(ragdoll, settings, current, placement)?;
-    for (i, (p0, p1)) in before.into_iter().zip(after).enumerate() {
-        let part = &settings.parts[i];
-        let linear = (p1.transform_point(part.local_com) - p0.transform_point(part.local_com)) / dt;
-        let angular = rotation_vector((p1.rotation * p0.rotation.inverse()).normalize()) / dt;
-        let v = Velocity { linear, angular };
-        set_state(world, ragdoll.bodies[i], &part.name, settings, p1, v)?;
-    }
-    Ok(())
+    place_in_motion(
+        world,
+        ragdoll,
+        settings,
+        (previous, placement),
+        (current, placement),
+        dt,
+    )
 }
 
 /// As [`place_in_pose_with_velocity`] for a model that also moves in the world: the pose
