@@ -472,31 +472,14 @@ impl Supervisor {
 
         // Step the active controller; an error is its failure.
         let active = self.active;
-        let (result, applied) = self.with_controller(world, physics, active, |c, ctx| {
-            let result = c.step(ctx, dt);
-            if result.is_err() {
-                // Nothing a failing step did may act.
-                ctx.undo_forces();
-            }
-            (result, ctx.take_applied())
-        });
-        self.last_applied = applied;
-        if let Err(e) = result {
+        if let Err(e) = self.step_controller(world, physics, active, dt) {
             let message = e.to_string();
             self.errors.push(message.clone());
             self.record_failure(active, now);
             self.round(world, physics, RoundReason::ControllerError(message))?;
             if self.active != active {
                 let fallback = self.active;
-                let (result, applied) = self.with_controller(world, physics, fallback, |c, ctx| {
-                    let result = c.step(ctx, dt);
-                    if result.is_err() {
-                        ctx.undo_forces();
-                    }
-                    (result, ctx.take_applied())
-                });
-                self.last_applied = applied;
-                if let Err(e) = result {
+                if let Err(e) = self.step_controller(world, physics, fallback, dt) {
                     self.errors.push(e.to_string());
                 }
             }
@@ -593,6 +576,26 @@ impl Supervisor {
                 }
             })
             .collect()
+    }
+
+    /// One frame of controller `slot`; keeps what it applied (for the hand-over blend). A
+    /// failing step has its forces taken back: nothing it did may act.
+    fn step_controller(
+        &mut self,
+        world: &mut hecs::World,
+        physics: &PhysicsContext,
+        slot: usize,
+        dt: f32,
+    ) -> Result<(), ControllerError> {
+        let (result, applied) = self.with_controller(world, physics, slot, |c, ctx| {
+            let result = c.step(ctx, dt);
+            if result.is_err() {
+                ctx.undo_forces();
+            }
+            (result, ctx.take_applied())
+        });
+        self.last_applied = applied;
+        result
     }
 
     fn context<'a>(

@@ -57,16 +57,7 @@ pub fn cast_shape_against(
         let reach = (max_distance - t).max(0.0) + CAST_TOLERANCE;
         manifolds.clear();
         collide(shape, &at, target, target_pose, reach, &mut manifolds);
-        // The closest point over every manifold (a mesh gives one per triangle).
-        let closest = manifolds
-            .iter()
-            .flat_map(|m| {
-                m.points()
-                    .iter()
-                    .map(move |p| (p.separation, p.point, m.normal))
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        let (separation, point, normal) = closest?;
+        let (separation, point, normal) = closest_point(&manifolds)?;
         if separation <= CAST_TOLERANCE {
             return Some((t, point, -normal));
         }
@@ -87,6 +78,12 @@ pub fn cast_shape_against(
         CAST_TOLERANCE + 1e-3,
         &mut manifolds,
     );
+    closest_point(&manifolds).map(|(_, point, normal)| (t, point, -normal))
+}
+
+/// The least separated point over every manifold (a mesh gives one per triangle):
+/// separation, point and the manifold's normal.
+fn closest_point(manifolds: &[ContactManifold]) -> Option<(f32, Vec3, Vec3)> {
     manifolds
         .iter()
         .flat_map(|m| {
@@ -95,7 +92,6 @@ pub fn cast_shape_against(
                 .map(move |p| (p.separation, p.point, m.normal))
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, point, normal)| (t, point, -normal))
 }
 
 /// Whether `a` at `pose_a` and `b` at `pose_b` overlap (touching counts).

@@ -1,18 +1,7 @@
 // The floor: a 40 m square at the floor height with a 1 m grid (anti-aliased with fwidth)
 // and a soft blob shadow under each character, so that contact with the floor reads.
 
-struct Camera {
-    view_proj: mat4x4<f32>,
-    // xyz: the eye; w: the floor height.
-    eye: vec4<f32>,
-    // xyz: the light's direction (towards the scene).
-    light_dir: vec4<f32>,
-    // Blob shadows on the floor, one per character: x, z of the centre, radius, darkness
-    // (0: none).
-    shadows: array<vec4<f32>, 8>,
-};
-
-@group(0) @binding(0) var<uniform> camera: Camera;
+// `Camera` and `camera` (group 0, binding 0) come from camera.wgsl, prepended.
 
 struct GroundOut {
     @builtin(position) clip: vec4<f32>,

@@ -1,18 +1,7 @@
 // Debug lines (hulls, joints, contacts, COM, support polygon, capture point): a line list
 // with a colour per vertex, drawn depth-tested or on top of everything.
 
-struct Camera {
-    view_proj: mat4x4<f32>,
-    // xyz: the eye; w: the floor height.
-    eye: vec4<f32>,
-    // xyz: the light's direction (towards the scene).
-    light_dir: vec4<f32>,
-    // Blob shadows on the floor, one per character: x, z of the centre, radius, darkness
-    // (0: none).
-    shadows: array<vec4<f32>, 8>,
-};
-
-@group(0) @binding(0) var<uniform> camera: Camera;
+// `Camera` and `camera` (group 0, binding 0) come from camera.wgsl, prepended.
 
 struct LineIn {
     @location(0) position: vec3<f32>,

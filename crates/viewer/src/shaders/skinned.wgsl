@@ -3,18 +3,7 @@
 // sky/ground hemisphere. The character, its physics hulls (one bone per body) and the
 // scenery (one identity bone) all go through here.
 
-struct Camera {
-    view_proj: mat4x4<f32>,
-    // xyz: the eye; w: the floor height.
-    eye: vec4<f32>,
-    // xyz: the light's direction (towards the scene).
-    light_dir: vec4<f32>,
-    // Blob shadows on the floor, one per character: x, z of the centre, radius, darkness
-    // (0: none).
-    shadows: array<vec4<f32>, 8>,
-};
-
-@group(0) @binding(0) var<uniform> camera: Camera;
+// `Camera` and `camera` (group 0, binding 0) come from camera.wgsl, prepended.
 @group(0) @binding(1) var<storage, read> bones: array<mat4x4<f32>>;
 
 // The mesh's colour; alpha below 1 draws it translucent (the physics hulls).
