@@ -5,7 +5,9 @@
 //! controller).
 
 use glam::{Quat, Vec3};
-use marionette_physics::{Joint, OrientationDrive, PhysicsContext, Pose, RigidBody};
+use marionette_physics::{
+    Joint, JointMassScale, OrientationDrive, PhysicsContext, Pose, RigidBody,
+};
 use marionette_rig::ragdoll::{Ragdoll, spawn_ragdoll};
 use marionette_rig::settings::{PartShape, RagdollSettings};
 
@@ -307,6 +309,88 @@ impl Character {
                 .get::<&mut marionette_physics::RigidBody>(e)
                 .map_err(|_| ControllerError::MissingEntity(self.part_names[i].clone()))?
                 .gravity_scale = scale;
+        }
+        Ok(())
+    }
+
+    /// The mass-ratio conditioning switch: with `Some(max_ratio)` every joint of the character
+    /// sees the heavier of its two parts as at most `max_ratio` times the lighter (see
+    /// [`JointMassScale`], set on each joint from the parts' masses); `None` turns it off (the
+    /// true masses, the default).
+    ///
+    /// What it buys: a heavy body held by light ones stays together at fewer substeps. The
+    /// shipped humanoid hanging by its kinematic hands at 4 substeps: RMS joint gap 6.6 mm
+    /// without, 3.5 mm at a ratio of 4 (peak 15.9 -> 6.8 mm); at 12 substeps 2.5 -> 1.4 mm.
+    /// What it costs: joints stop conserving momentum while they carry load. The same body
+    /// spun rigidly at 6 rad/s in zero gravity gains about 1.4 m/s of centre-of-mass velocity
+    /// over 3 s at a ratio of 4 (0.17 m/s at 10) from nothing; without conditioning it keeps
+    /// its momentum to 1e-4 N s. A character standing on its feet suffers from that: the legs
+    /// pass on less of the body's weight than it has, and at 4 substeps the balance controller
+    /// loses the shipped humanoid within 2 s at ratios of 4 or less (it stood the 10 s of the
+    /// test at 10, and to 9.75 s without). So it suits characters held or moved from outside
+    /// (hung, carried, animated from the hips), not free flight or standing. Drives and
+    /// contacts always see the true masses. Unlike the rig's build-time
+    /// [`condition_mass_ratios`](marionette_rig::build::condition_mass_ratios), which changes
+    /// the parts' real masses (and so the motion), this changes only how the solver weighs the
+    /// joints, and can be switched at any time.
+    ///
+    /// ```
+    /// use marionette_controllers::{Character, character_settings};
+    /// use marionette_controllers::scene::load_model;
+    /// use marionette_physics::{Joint, PhysicsContext, glam::Vec2};
+    ///
+    /// let (_, settings) = load_model("humanoid", None, None).unwrap();
+    /// let mut world = hecs::World::new();
+    /// let mut physics = PhysicsContext::new(character_settings());
+    /// let ch = Character::spawn_standing("a", &mut world, &mut physics, &settings, 0.0, Vec2::ZERO, 0.0)
+    ///     .unwrap();
+    /// ch.set_mass_conditioning(&mut world, Some(4.0)).unwrap();
+    /// let conditioned = ch.joints.iter().filter(|&&j| !world.get::<&Joint>(j).unwrap().mass_scale.is_none());
+    /// assert!(conditioned.count() > 0);
+    /// ch.set_mass_conditioning(&mut world, None).unwrap();
+    /// assert!(ch.joints.iter().all(|&j| world.get::<&Joint>(j).unwrap().mass_scale.is_none()));
+    /// ```
+    ///
+    /// Errors: a ratio that is not finite or below 1, a missing joint.
+    pub fn set_mass_conditioning(
+        &self,
+        world: &mut hecs::World,
+        max_ratio: Option<f32>,
+    ) -> Result<(), ControllerError> {
+        if let Some(r) = max_ratio
+            && !(r.is_finite() && r >= 1.0)
+        {
+            return Err(ControllerError::config(format!(
+                "mass-ratio conditioning {r}: the largest ratio must be finite and at least 1"
+            )));
+        }
+        for (j, &e) in self.joints.iter().enumerate() {
+            let (parent, child) = self.joint_parts[j];
+            let scale = match max_ratio {
+                Some(r) => JointMassScale::conditioned(
+                    self.part_masses[parent],
+                    self.part_masses[child],
+                    r,
+                ),
+                None => JointMassScale::NONE,
+            };
+            let mut joint = world.get::<&mut Joint>(e).map_err(|_| {
+                ControllerError::MissingEntity(format!(
+                    "joint {j} ({} - {})",
+                    self.part_names[parent], self.part_names[child]
+                ))
+            })?;
+            // The rig's joints name the parent as body A.
+            joint.mass_scale = if joint.body_a == self.bodies[parent] {
+                scale
+            } else {
+                JointMassScale {
+                    inv_mass_a: scale.inv_mass_b,
+                    inv_inertia_a: scale.inv_inertia_b,
+                    inv_mass_b: scale.inv_mass_a,
+                    inv_inertia_b: scale.inv_inertia_a,
+                }
+            };
         }
         Ok(())
     }

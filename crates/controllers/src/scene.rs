@@ -22,6 +22,9 @@
 //! facing_deg = 0.0              # about +Y, counter-clockwise seen from above; 0 faces +Z
 //! pose = { animation = "range_of_motion", time = 1.5 }   # optional; default: the bind pose
 //! goal = "stand"                # stand | lie_still
+//! gravity_scale = 1.0           # optional: gravity on its bodies
+//! time_scale = 1.0              # optional: its time runs this many times the world's
+//! mass_conditioning = 4.0       # optional: largest mass ratio its joints see (off if absent)
 //! [[character.controllers]]
 //! name = "ragdoll"              # the first listed is the default (the supervisor's fallback)
 //! [[character.controllers]]
@@ -195,6 +198,20 @@ pub struct CharacterSection {
     /// Supervisor tunables.
     #[serde(default)]
     pub supervisor: SupervisorConfig,
+    /// Gravity scale of the character's bodies (1 by default; see
+    /// [`Simulation::set_gravity_scale`]).
+    #[serde(default = "default_one")]
+    pub gravity_scale: f32,
+    /// The character's time scale (1 by default; see [`Supervisor::set_time_scale`]).
+    #[serde(default = "default_one")]
+    pub time_scale: f32,
+    /// Mass-ratio conditioning: the largest mass ratio its joints see (off when absent; see
+    /// [`Character::set_mass_conditioning`]).
+    pub mass_conditioning: Option<f32>,
+}
+
+fn default_one() -> f32 {
+    1.0
 }
 
 fn default_goal() -> String {
@@ -341,6 +358,9 @@ impl SceneFile {
                     })
                     .collect(),
                 supervisor: SupervisorConfig::default(),
+                gravity_scale: 1.0,
+                time_scale: 1.0,
+                mass_conditioning: None,
             }],
             base: PathBuf::new(),
         }
@@ -460,7 +480,14 @@ impl SceneFile {
             }
             sup.set_config(c.supervisor.clone());
             sup.set_goal(goal);
-            sim.add_character(sup);
+            let i = sim.add_character(sup);
+            let context =
+                |e: ControllerError| ControllerError::config(format!("character '{name}': {e}"));
+            // Gravity before the time scale, which rescales it.
+            sim.set_gravity_scale(i, c.gravity_scale).map_err(context)?;
+            sim.set_time_scale(i, c.time_scale).map_err(context)?;
+            sim.set_mass_conditioning(i, c.mass_conditioning)
+                .map_err(context)?;
             models.push((skinned, settings));
         }
         Ok((sim, models))

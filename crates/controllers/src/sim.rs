@@ -304,6 +304,30 @@ impl Simulation {
         result
     }
 
+    /// Scales gravity on character `i`'s bodies (1: normal, 0: weightless), in the character's
+    /// own time: with a time scale s the bodies get `scale * s^2` (see
+    /// [`Character::set_gravity_scale`], which sets the bodies' value as given). Errors: no
+    /// character `i`, a scale that is not finite.
+    pub fn set_gravity_scale(&mut self, i: usize, scale: f32) -> Result<(), ControllerError> {
+        let (character, s) = {
+            let sup = self.supervisor(i)?;
+            (sup.character().clone(), sup.time_scale())
+        };
+        character.set_gravity_scale(&mut self.world, scale * s * s)
+    }
+
+    /// Turns character `i`'s mass-ratio conditioning on (`Some(max_ratio)`) or off (`None`);
+    /// see [`Character::set_mass_conditioning`] for what it buys and what it costs. Errors: no
+    /// character `i`, a ratio that is not finite or below 1.
+    pub fn set_mass_conditioning(
+        &mut self,
+        i: usize,
+        max_ratio: Option<f32>,
+    ) -> Result<(), ControllerError> {
+        let character = self.supervisor(i)?.character().clone();
+        character.set_mass_conditioning(&mut self.world, max_ratio)
+    }
+
     /// Removes character `i` between steps: its supervisor, bodies and joints, and its
     /// scheduled pushes. Later characters move down one index; every other entity handle
     /// stays valid. The contacts of its bodies end (with events) at the next step.

@@ -273,3 +273,169 @@ fn balance_stands_at_other_time_scales() {
         );
     }
 }
+
+/// RMS and peak joint gap (m) of the humanoid hanging by its kinematic hands 1.5 m up, at 4
+/// substeps, over the last of three seconds, with mass-ratio conditioning `max_ratio`.
+fn hanging_gaps(max_ratio: Option<f32>) -> (f32, f32) {
+    use marionette_physics::{Settings, scenes};
+    let (_model, settings) = load_model("humanoid", None, None).unwrap();
+    let mut world = hecs::World::new();
+    let mut physics = PhysicsContext::new(Settings {
+        substeps: 4,
+        sleeping: false,
+        ..Settings::default()
+    });
+    let ch = Character::spawn_standing(
+        "h",
+        &mut world,
+        &mut physics,
+        &settings,
+        0.0,
+        Vec2::ZERO,
+        0.0,
+    )
+    .unwrap();
+    for &e in &ch.bodies {
+        world.get::<&mut Pose>(e).unwrap().position.y += 1.5;
+    }
+    ch.set_mass_conditioning(&mut world, max_ratio).unwrap();
+    for (i, n) in ch.part_names.iter().enumerate() {
+        if n.contains("hand") {
+            PhysicsContext::set_body_kind(&mut world, ch.bodies[i], BodyKind::Kinematic).unwrap();
+        }
+    }
+    let (mut sum, mut n, mut peak) = (0.0f64, 0, 0.0f32);
+    for step in 0..180 {
+        physics.step(&mut world, 1.0 / 60.0).unwrap();
+        if step >= 120 {
+            for &j in &ch.joints {
+                let g = scenes::joint_gap(&world, j).unwrap();
+                assert!(g.is_finite());
+                sum += (g * g) as f64;
+                n += 1;
+                peak = peak.max(g);
+            }
+        }
+    }
+    (((sum / n as f64).sqrt()) as f32, peak)
+}
+
+/// The mass-ratio conditioning switch on the shipped humanoid hanging by its hands at 4
+/// substeps (its 70 kg on 0.45 kg hands is the solver's worst case): conditioned to 4:1 the
+/// arms hold together markedly better, RMS and peak gap at most 0.7 times the plain run's;
+/// switched off again, every joint sees the true masses.
+#[test]
+fn mass_conditioning_holds_a_hanging_humanoid_together() {
+    let (plain_rms, plain_peak) = hanging_gaps(None);
+    let (rms, peak) = hanging_gaps(Some(4.0));
+    println!(
+        "hanging at 4 substeps: RMS gap {:.2} -> {:.2} mm, peak {:.2} -> {:.2} mm",
+        plain_rms * 1e3,
+        rms * 1e3,
+        plain_peak * 1e3,
+        peak * 1e3
+    );
+    assert!(rms < 0.7 * plain_rms, "RMS gap {rms} m vs {plain_rms} m");
+    assert!(
+        peak < 0.7 * plain_peak,
+        "peak gap {peak} m vs {plain_peak} m"
+    );
+
+    let (mut world, _physics, _model, _settings, ch) = setup();
+    for bad in [f32::NAN, 0.5, f32::INFINITY] {
+        assert!(
+            ch.set_mass_conditioning(&mut world, Some(bad)).is_err(),
+            "{bad}"
+        );
+    }
+    ch.set_mass_conditioning(&mut world, Some(1.0)).unwrap();
+    let scaled = ch
+        .joints
+        .iter()
+        .filter(|&&j| {
+            !world
+                .get::<&marionette_physics::Joint>(j)
+                .unwrap()
+                .mass_scale
+                .is_none()
+        })
+        .count();
+    assert!(
+        scaled >= ch.joints.len() / 2,
+        "{scaled} of {}",
+        ch.joints.len()
+    );
+    ch.set_mass_conditioning(&mut world, None).unwrap();
+    assert!(ch.joints.iter().all(|&j| {
+        world
+            .get::<&marionette_physics::Joint>(j)
+            .unwrap()
+            .mass_scale
+            .is_none()
+    }));
+}
+
+/// The per-character settings from a scene file: gravity scale, time scale and mass-ratio
+/// conditioning reach the bodies, the supervisor and the joints; bad values are refused with
+/// the character named.
+#[test]
+fn per_character_settings_from_a_scene_file() {
+    use marionette_controllers::{ControllerRegistry, SceneFile};
+    let registry = ControllerRegistry::with_builtins();
+    let text = r#"
+        [floor]
+        [[character]]
+        name = "slow"
+        model = "humanoid"
+        gravity_scale = 0.5
+        time_scale = 0.5
+        mass_conditioning = 4.0
+        [[character]]
+        name = "plain"
+        model = "humanoid"
+        position = [2.0, 0.0]
+    "#;
+    let sim = SceneFile::from_toml_str(text, std::path::Path::new("scene.toml"))
+        .unwrap()
+        .build(&registry)
+        .unwrap();
+    let slow = sim.supervisor(0).unwrap();
+    assert_eq!(slow.time_scale(), 0.5);
+    let ch = slow.character();
+    for &e in &ch.bodies {
+        // 0.5 in the character's time is 0.5 * 0.5^2 in the world's.
+        assert_eq!(sim.world.get::<&RigidBody>(e).unwrap().gravity_scale, 0.125);
+    }
+    assert!(ch.joints.iter().any(|&j| {
+        !sim.world
+            .get::<&marionette_physics::Joint>(j)
+            .unwrap()
+            .mass_scale
+            .is_none()
+    }));
+    let plain = sim.supervisor(1).unwrap();
+    assert_eq!(plain.time_scale(), 1.0);
+    assert!(plain.character().joints.iter().all(|&j| {
+        sim.world
+            .get::<&marionette_physics::Joint>(j)
+            .unwrap()
+            .mass_scale
+            .is_none()
+    }));
+    for (field, value) in [
+        ("mass_conditioning", "0.5"),
+        ("time_scale", "-1.0"),
+        ("gravity_scale", "nan"),
+    ] {
+        let bad =
+            format!("[[character]]\nname = \"bad\"\nmodel = \"humanoid\"\n{field} = {value}\n");
+        let err = match SceneFile::from_toml_str(&bad, std::path::Path::new("scene.toml")) {
+            Ok(scene) => scene
+                .build(&registry)
+                .err()
+                .expect("a bad value must be refused"),
+            Err(e) => e,
+        };
+        assert!(err.to_string().contains("bad"), "{field}: {err}");
+    }
+}

@@ -35,7 +35,9 @@ pub use components::{BodyKind, ExternalForce, KinematicTarget, RigidBody, SleepS
 pub use context::{Contact, PhysicsContext, PointImpulse, StageTimings, StepStats};
 pub use error::PhysicsError;
 pub use events::PhysicsEvent;
-pub use joint::{AxisMotion, Drive, Joint, JointAxis, OrientationDrive, Spring, SwingLimit};
+pub use joint::{
+    AxisMotion, Drive, Joint, JointAxis, JointMassScale, OrientationDrive, Spring, SwingLimit,
+};
 pub use math::Pose;
 pub use settings::Settings;
 pub use shape::{Aabb, ConvexHull, MassProperties, Shape, TriMesh};

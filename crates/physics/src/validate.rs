@@ -195,6 +195,13 @@ pub fn validate_joint(
             });
         }
     }
+    if !joint.mass_scale.is_valid() {
+        return Err(PhysicsError::InvalidJointLimit {
+            joint: entity,
+            axis: "mass scale",
+            reason: format!("{:?} must be finite and >= 0", joint.mass_scale),
+        });
+    }
     if let Some(d) = &joint.orientation_drive {
         let target_ok = d.target.is_finite()
             && d.target.length_squared() > 1e-12

@@ -191,6 +191,111 @@ pub struct Joint {
     /// Set when the joint broke: a broken joint is not solved and its bodies collide again.
     /// Clear it to mend the joint.
     pub broken: bool,
+    /// How this joint's rows see the two bodies' masses (default: as they are). See
+    /// [`JointMassScale`].
+    pub mass_scale: JointMassScale,
+}
+
+/// Scales of the inverse masses and inertias with which one joint's hard rows (locked axes,
+/// limits) see its two bodies.
+///
+/// A sequential-impulse solver converges slowly where a heavy body hangs on light ones (a
+/// 70 kg body on 0.45 kg hands): each pass moves the light bodies and barely the heavy one,
+/// so the chain stays stretched. Seeing the heavy body as lighter *in this joint only* (a
+/// scale above 1 on its inverse mass and inertia) lets one pass share the correction as if
+/// the masses were closer. Only the ratio of the two sides' scales changes the motion.
+///
+/// The price is momentum: the joint's equal and opposite impulse then changes the two bodies'
+/// momenta by different amounts whenever the joint carries load. A conditioned joint holding
+/// a weight still passes on only `1 / scale` of it (the weight is held, the body above feels
+/// less), and a spinning pair's centre of mass drifts; a joint without load is exact. Drives
+/// and every other constraint on the same bodies see the true masses. Other engines know the
+/// same trade as joint mass or inverse-mass scaling.
+///
+/// All four scales are dimensionless, finite and non-negative; 0 makes the joint see that
+/// body as immovable. [`JointMassScale::conditioned`] picks them from the two masses and a
+/// largest ratio.
+///
+/// ```
+/// use marionette_physics::JointMassScale;
+/// // A 30 kg body on a 1 kg one, conditioned to at most 4:1.
+/// let s = JointMassScale::conditioned(30.0, 1.0, 4.0);
+/// assert_eq!(s.inv_mass_b, 1.0);
+/// assert!((30.0 / s.inv_mass_a - 4.0).abs() < 1e-5);
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointMassScale {
+    /// Scale of body A's inverse mass.
+    pub inv_mass_a: f32,
+    /// Scale of body A's inverse inertia.
+    pub inv_inertia_a: f32,
+    /// Scale of body B's inverse mass.
+    pub inv_mass_b: f32,
+    /// Scale of body B's inverse inertia.
+    pub inv_inertia_b: f32,
+}
+
+impl Default for JointMassScale {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
+impl JointMassScale {
+    /// The bodies as they are.
+    pub const NONE: JointMassScale = JointMassScale {
+        inv_mass_a: 1.0,
+        inv_inertia_a: 1.0,
+        inv_mass_b: 1.0,
+        inv_inertia_b: 1.0,
+    };
+
+    /// The scales that make the joint see the heavier of two bodies of `mass_a` and `mass_b`
+    /// (kg) as at most `max_ratio` times the lighter (its inverse mass and inertia scaled by
+    /// `mass_ratio / max_ratio`); [`NONE`](Self::NONE) when the ratio is already within it,
+    /// when either mass is not positive and finite (a static or kinematic side), or when
+    /// `max_ratio` is not finite and at least 1.
+    pub fn conditioned(mass_a: f32, mass_b: f32, max_ratio: f32) -> JointMassScale {
+        let valid = |m: f32| m.is_finite() && m > 0.0;
+        if !(valid(mass_a) && valid(mass_b) && max_ratio.is_finite() && max_ratio >= 1.0) {
+            return Self::NONE;
+        }
+        let ratio = mass_a.max(mass_b) / mass_a.min(mass_b);
+        if ratio <= max_ratio {
+            return Self::NONE;
+        }
+        let scale = ratio / max_ratio;
+        if mass_a > mass_b {
+            JointMassScale {
+                inv_mass_a: scale,
+                inv_inertia_a: scale,
+                ..Self::NONE
+            }
+        } else {
+            JointMassScale {
+                inv_mass_b: scale,
+                inv_inertia_b: scale,
+                ..Self::NONE
+            }
+        }
+    }
+
+    /// True when every scale is 1.
+    pub fn is_none(&self) -> bool {
+        *self == Self::NONE
+    }
+
+    /// True when every scale is finite and non-negative.
+    pub fn is_valid(&self) -> bool {
+        [
+            self.inv_mass_a,
+            self.inv_inertia_a,
+            self.inv_mass_b,
+            self.inv_inertia_b,
+        ]
+        .iter()
+        .all(|s| s.is_finite() && *s >= 0.0)
+    }
 }
 
 impl Joint {
@@ -215,6 +320,7 @@ impl Joint {
             break_torque: None,
             report_force_above: None,
             broken: false,
+            mass_scale: JointMassScale::NONE,
         }
     }
 
@@ -284,6 +390,12 @@ impl Joint {
     /// Builder: the orientation drive.
     pub fn with_orientation_drive(mut self, drive: OrientationDrive) -> Self {
         self.orientation_drive = Some(drive);
+        self
+    }
+
+    /// Builder: how the joint's rows see the bodies' masses ([`JointMassScale`]).
+    pub fn with_mass_scale(mut self, scale: JointMassScale) -> Self {
+        self.mass_scale = scale;
         self
     }
 

@@ -27,7 +27,9 @@ use glam::{Mat3, Quat, Vec3};
 use super::body::SolverBody;
 use super::contact::write_pair;
 use super::softness::{Softness, SpringMap};
-use crate::joint::{AxisMotion, Drive, Joint, JointAxis, OrientationDrive, Spring, SwingLimit};
+use crate::joint::{
+    AxisMotion, Drive, Joint, JointAxis, JointMassScale, OrientationDrive, Spring, SwingLimit,
+};
 use crate::math::{Pose, invert_or_zero, rotation_vector, skew};
 
 /// Accumulated impulses of one joint, kept across steps for warm starting.
@@ -119,6 +121,9 @@ pub struct JointConstraint {
     pub softness: Softness,
     /// Accumulated impulses.
     pub impulses: JointImpulses,
+    /// How the rows see the two bodies' masses; `scaled` is false when it is the identity.
+    mass_scale: JointMassScale,
+    scaled: bool,
     /// Spring maps of the drives (3 linear, 3 angular, orientation) when they do not depend
     /// on the effective mass; `None` means computed per row.
     drive_maps: [Option<SpringMap>; 7],
@@ -153,6 +158,24 @@ struct Geometry {
     frame_a_rotation: Quat,
     /// Relative rotation of frame B in frame A.
     relative: Quat,
+}
+
+/// Which accumulated impulses a warm start applies.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Rows {
+    All,
+    Hard,
+    Drives,
+}
+
+/// Applies a joint's linear impulse (at B's anchor; A's lever is rA + d) and angular impulse,
+/// equal and opposite, to the pair.
+#[inline(always)]
+fn apply_pair(a: &mut SolverBody, b: &mut SolverBody, g: &Geometry, linear: Vec3, angular: Vec3) {
+    a.apply_impulse(-linear, g.ra + g.d);
+    b.apply_impulse(linear, g.rb);
+    a.apply_angular_impulse(-angular);
+    b.apply_angular_impulse(angular);
 }
 
 /// Step constants of the joint rows.
@@ -232,6 +255,8 @@ impl JointConstraint {
             orientation_drive: joint.orientation_drive,
             softness,
             impulses,
+            mass_scale: joint.mass_scale,
+            scaled: !joint.mass_scale.is_none(),
             drive_maps,
             linear_all_locked: joint.linear.iter().all(locked),
             angular_all_locked: joint.angular.iter().all(locked)
@@ -245,7 +270,10 @@ impl JointConstraint {
 
     /// Computes the block masses from the bodies at the start of the step.
     pub fn prepare_masses(&mut self, bodies: &[SolverBody]) {
-        let (a, b) = (&bodies[self.body_a as usize], &bodies[self.body_b as usize]);
+        let (mut a, mut b) = self.load_pair(bodies);
+        if self.scaled {
+            self.scale_pair(&mut a, &mut b);
+        }
         if self.linear_all_locked {
             let (sa, sb) = (
                 skew(a.rotation * self.frame_a.position),
@@ -258,6 +286,36 @@ impl JointConstraint {
         }
         if self.angular_all_locked {
             self.rotation_mass = invert_or_zero(a.inv_inertia + b.inv_inertia);
+        }
+    }
+
+    /// Copies of the two bodies.
+    #[inline(always)]
+    fn load_pair(&self, bodies: &[SolverBody]) -> (SolverBody, SolverBody) {
+        (bodies[self.body_a as usize], bodies[self.body_b as usize])
+    }
+
+    /// The two bodies as the joint's hard rows see them: with the joint's mass scales.
+    #[inline(always)]
+    fn scale_pair(&self, a: &mut SolverBody, b: &mut SolverBody) {
+        let s = &self.mass_scale;
+        a.inv_mass *= s.inv_mass_a;
+        a.inv_inertia *= s.inv_inertia_a;
+        b.inv_mass *= s.inv_mass_b;
+        b.inv_inertia *= s.inv_inertia_b;
+    }
+
+    /// Writes back what a pass changed: the velocities (the scaled masses stay with the joint).
+    #[inline(always)]
+    fn store_pair(&self, bodies: &mut [SolverBody], a: &SolverBody, b: &SolverBody) {
+        if self.scaled {
+            for (i, body) in [(self.body_a, a), (self.body_b, b)] {
+                let dst = &mut bodies[i as usize];
+                dst.linear_velocity = body.linear_velocity;
+                dst.angular_velocity = body.angular_velocity;
+            }
+        } else {
+            write_pair(bodies, self.body_a as usize, self.body_b as usize, *a, *b);
         }
     }
 
@@ -319,36 +377,50 @@ impl JointConstraint {
     /// Applies the accumulated impulses. `refresh` says that the bodies moved since the
     /// geometry was last evaluated.
     pub fn warm_start(&mut self, bodies: &mut [SolverBody], refresh: bool) {
-        let (ia, ib) = (self.body_a as usize, self.body_b as usize);
-        let (mut a, mut b) = (bodies[ia], bodies[ib]);
+        let (mut a, mut b) = self.load_pair(bodies);
         let g = self.current_geometry(&a, &b, refresh);
+        if self.scaled {
+            // Drives with the true masses, the hard rows as the joint's mass scales see them.
+            let (linear, angular) = self.warm_impulses(&g, Rows::Drives);
+            apply_pair(&mut a, &mut b, &g, linear, angular);
+            self.scale_pair(&mut a, &mut b);
+            let (linear, angular) = self.warm_impulses(&g, Rows::Hard);
+            apply_pair(&mut a, &mut b, &g, linear, angular);
+        } else {
+            let (linear, angular) = self.warm_impulses(&g, Rows::All);
+            apply_pair(&mut a, &mut b, &g, linear, angular);
+        }
+        self.store_pair(bodies, &a, &b);
+    }
+
+    /// The linear (at B's anchor) and angular impulse of the accumulated impulses of `rows`.
+    fn warm_impulses(&self, g: &Geometry, rows: Rows) -> (Vec3, Vec3) {
         let imp = &self.impulses;
-        let mut linear = imp.point;
+        let hard = rows != Rows::Drives;
+        let per_axis = |l: [f32; 3]| match rows {
+            Rows::All => l[0] - l[1] + l[2],
+            Rows::Hard => l[0] - l[1],
+            Rows::Drives => l[2],
+        };
+        let mut linear = if hard { imp.point } else { Vec3::ZERO };
         for k in 0..3 {
-            let l = imp.linear[k];
-            linear += g.linear_axes[k] * (l[0] - l[1] + l[2]);
+            linear += g.linear_axes[k] * per_axis(imp.linear[k]);
         }
-        // Linear rows act at B's anchor on both bodies (A's lever is rA + d).
-        a.apply_impulse(-linear, g.ra + g.d);
-        b.apply_impulse(linear, g.rb);
-        let mut angular = imp.rotation;
+        let mut angular = if hard { imp.rotation } else { Vec3::ZERO };
         for k in 0..3 {
-            let l = imp.angular[k];
-            angular += g.angular_axes[k] * (l[0] - l[1] + l[2]);
+            angular += g.angular_axes[k] * per_axis(imp.angular[k]);
         }
-        if let Some(axis) = self.cone_axis(&g) {
+        if let (true, Some(axis)) = (hard, self.cone_axis(g)) {
             angular += axis.0 * imp.cone;
         }
-        if self.orientation_drive.is_some() {
+        if rows != Rows::Hard && self.orientation_drive.is_some() {
             angular += self
-                .orientation_axes(&g)
+                .orientation_axes(g)
                 .iter()
                 .zip(imp.orientation.to_array())
                 .fold(Vec3::ZERO, |s, (ax, l)| s + *ax * l);
         }
-        a.apply_angular_impulse(-angular);
-        b.apply_angular_impulse(angular);
-        write_pair(bodies, ia, ib, a, b);
+        (linear, angular)
     }
 
     /// One pass over the joint's rows; `use_bias` false is the relax pass. Drives act only
@@ -363,8 +435,7 @@ impl JointConstraint {
         drives: bool,
         refresh: bool,
     ) {
-        let (ia, ib) = (self.body_a as usize, self.body_b as usize);
-        let (mut a, mut b) = (bodies[ia], bodies[ib]);
+        let (mut a, mut b) = self.load_pair(bodies);
         let g = self.current_geometry(&a, &b, refresh);
         let hard = if use_bias {
             self.softness
@@ -422,6 +493,12 @@ impl JointConstraint {
                     self.impulses.orientation[k] = acc;
                 }
             }
+        }
+
+        // Drives keep the true masses (their springs are tuned on them); the hard rows see
+        // the joint's mass scales.
+        if self.scaled {
+            self.scale_pair(&mut a, &mut b);
         }
 
         // 2. Limits.
@@ -555,7 +632,7 @@ impl JointConstraint {
                 }
             }
         }
-        write_pair(bodies, ia, ib, a, b);
+        self.store_pair(bodies, &a, &b);
     }
 
     /// The cone row: world axis (pointing into the cone) and position error (>= 0 inside).
