@@ -250,6 +250,8 @@ fn rapier_hang(config: &BenchConfig) -> RapierScene {
 struct Run {
     stats: StepStats,
     quality: Quality,
+    /// Our world's state hash after the last step (0 for rapier3d).
+    hash: u64,
 }
 
 fn time_steps(
@@ -265,7 +267,20 @@ fn time_steps(
     Ok(StepStats::new(times))
 }
 
-fn run_ours(variant: Variant, config: &BenchConfig) -> Result<Run, String> {
+/// Our run: on the calling thread (`threads` 0: `Settings::parallel` off), or in a rayon pool
+/// of `threads` threads with the islands solved in parallel.
+fn run_ours(variant: Variant, config: &BenchConfig, threads: usize) -> Result<Run, String> {
+    if threads > 0 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| e.to_string())?;
+        return pool.install(|| run_ours_here(variant, config, true));
+    }
+    run_ours_here(variant, config, false)
+}
+
+fn run_ours_here(variant: Variant, config: &BenchConfig, parallel: bool) -> Result<Run, String> {
     let (mut scene, steps): (Scene, usize) = match variant {
         Variant::Limp => (
             scenes::pile160(PileVariant::Limp, config.substeps),
@@ -277,12 +292,14 @@ fn run_ours(variant: Variant, config: &BenchConfig) -> Result<Run, String> {
         ),
         Variant::Hang => (scenes::hang(config.substeps), config.hang_steps),
     };
+    scene.context.settings.parallel = parallel;
     let stats = time_steps(steps, || {
         scene.step(black_box(DT)).map_err(|e| e.to_string())
     })?;
     Ok(Run {
         stats,
         quality: ours_quality(&scene),
+        hash: marionette_physics::state_hash(&scene.world),
     })
 }
 
@@ -299,6 +316,7 @@ fn run_rapier(variant: Variant, config: &BenchConfig) -> Result<Run, String> {
     Ok(Run {
         stats,
         quality: scene.quality(),
+        hash: 0,
     })
 }
 
@@ -326,8 +344,9 @@ fn bench_variant(variant: Variant, config: &BenchConfig) -> Result<(), String> {
     );
     let mut ours = Vec::new();
     let mut rapier = Vec::new();
+    let mut parallel = Vec::new();
     for rep in 1..=config.repetitions {
-        let o = run_ours(variant, config)?;
+        let o = run_ours(variant, config, 0)?;
         println!(
             "  run {rep} ours:     p50 {:8.3} ms  p99 {:8.3} ms  mean {:8.3} ms",
             o.stats.p50_ms(),
@@ -343,6 +362,17 @@ fn bench_variant(variant: Variant, config: &BenchConfig) -> Result<(), String> {
             r.stats.mean_ms()
         );
         rapier.push(r);
+        if config.threads > 1 {
+            let p = run_ours(variant, config, config.threads)?;
+            println!(
+                "  run {rep} ours, {} threads: p50 {:8.3} ms  p99 {:8.3} ms  mean {:8.3} ms",
+                config.threads,
+                p.stats.p50_ms(),
+                p.stats.p99_ms(),
+                p.stats.mean_ms()
+            );
+            parallel.push(p);
+        }
     }
     let ours_all = StepStats::pooled(ours.iter().map(|r| &r.stats));
     let rapier_all = StepStats::pooled(rapier.iter().map(|r| &r.stats));
@@ -375,6 +405,28 @@ fn bench_variant(variant: Variant, config: &BenchConfig) -> Result<(), String> {
         "ratio ours/rapier3d: {ratio:.3} ({} median step time)",
         scene_name(variant)
     );
+    if !parallel.is_empty() {
+        let all = StepStats::pooled(parallel.iter().map(|r| &r.stats));
+        println!(
+            "median ours, {} threads: {:.3} ms/step (p99 {:.3} ms)",
+            config.threads,
+            all.p50_ms(),
+            all.p99_ms()
+        );
+        println!(
+            "speed-up ours {} threads / 1 thread: {:.3} (median step time); ratio ours {} threads/rapier3d: {:.3}",
+            config.threads,
+            ours_all.p50_ms() / all.p50_ms(),
+            config.threads,
+            all.p50_ms() / rapier_all.p50_ms()
+        );
+        let same = parallel.iter().all(|r| r.hash == ours_last.hash);
+        println!(
+            "bit-identical to the single-threaded run: {} (state hash {:016x})",
+            if same { "yes" } else { "NO" },
+            ours_last.hash
+        );
+    }
     println!(
         "quality ours after {steps} steps:     {}",
         ours_last.quality
@@ -404,7 +456,11 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    println!("marionette-peers: Marionette vs rapier3d 0.36 (single thread, sleeping off)");
+    println!(
+        "marionette-peers: Marionette vs rapier3d 0.36 (single thread, sleeping off; then ours \
+         on {} threads)",
+        config.threads
+    );
     println!(
         "our solver settings: {}",
         describe_settings(&scenes::bench_settings(config.substeps))

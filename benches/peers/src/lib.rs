@@ -313,6 +313,9 @@ pub struct BenchConfig {
     /// `max_ccd_substeps = 1`); off by default, since the comparison is specified without CCD
     /// and our engine has only speculative contacts.
     pub rapier_auto_ccd: bool,
+    /// Threads of our parallel run (the islands solved in parallel), in the same repetitions;
+    /// 0 or 1: no parallel run.
+    pub threads: usize,
 }
 
 impl Default for BenchConfig {
@@ -324,6 +327,7 @@ impl Default for BenchConfig {
             substeps: 4,
             variants: vec![Variant::Limp, Variant::Hang],
             rapier_auto_ccd: false,
+            threads: 2,
         }
     }
 }
@@ -339,7 +343,8 @@ environment:
   MARIONETTE_PILE_QUICK=1  same as --quick
   MARIONETTE_PILE_SUBSTEPS=N  substeps of both engines (default 4; the spec also runs 8)
   MARIONETTE_PILE_VARIANTS=L,P,H  scenes to run (default L,H)
-  MARIONETTE_RAPIER_CCD=1  keep rapier's default automatic CCD against fixed colliders";
+  MARIONETTE_RAPIER_CCD=1  keep rapier's default automatic CCD against fixed colliders
+  MARIONETTE_PILE_THREADS=N  threads of our parallel run (default 2; 1: none)";
 
 impl BenchConfig {
     /// The configuration from command-line arguments (without the program name) and an
@@ -370,6 +375,9 @@ impl BenchConfig {
         }
         if let Some(n) = positive("MARIONETTE_PILE_REPS")? {
             c.repetitions = n;
+        }
+        if let Some(n) = positive("MARIONETTE_PILE_THREADS")? {
+            c.threads = n;
         }
         if let Some(n) = positive("MARIONETTE_PILE_SUBSTEPS")? {
             c.substeps = u32::try_from(n).map_err(|_| format!("substeps {n} too large"))?;

@@ -14,6 +14,7 @@ fn main() {
     let mut sum = StageTimings::default();
     let mut pairs = 0;
     let mut points = 0;
+    let (mut groups, mut islands) = (0, 0);
     for _ in 0..steps {
         let st = scene.context.step(&mut scene.world, 1.0 / 60.0).unwrap();
         let t = st.timings;
@@ -25,6 +26,16 @@ fn main() {
         sum.solve += t.solve;
         sum.finish += t.finish;
         pairs += st.candidate_pairs;
+        groups = groups.max(st.solver_groups);
+        if std::env::var("TRACE").is_ok() {
+            eprintln!(
+                "groups {} islands {} solve {:.2} ms",
+                st.solver_groups,
+                st.islands,
+                st.timings.solve * 1e3
+            );
+        }
+        islands = islands.max(st.islands);
         points += st.contact_points;
     }
     let n = steps as f32 / 1000.0;
@@ -41,4 +52,5 @@ fn main() {
         pairs / steps,
         points / steps
     );
+    println!("largest island and group counts: {islands} islands, {groups} solver groups");
 }

@@ -26,6 +26,9 @@ use crate::narrowphase::{self, ContactManifold, MAX_MANIFOLD_POINTS};
 use crate::settings::Settings;
 use crate::shape::Aabb;
 use crate::solver::body::BodyIntegration;
+use crate::solver::groups::{
+    Buffered, ConstraintArrays, PermuteBuffers, SolveParams, SolverGroups,
+};
 use crate::solver::{
     self, ContactConstraint, ContactInput, JointConstraint, JointImpulses, Softness, SolverBody,
 };
@@ -48,6 +51,9 @@ pub struct StepStats {
     pub joints: usize,
     /// Awake islands.
     pub islands: usize,
+    /// Groups the solve was split into (islands with constraints, plus one for bodies that
+    /// only integrate); independent, so solved in parallel when `Settings::parallel` is set.
+    pub solver_groups: usize,
     /// Wall-clock time of each stage (s), for profiling and the viewer's performance panel.
     pub timings: StageTimings,
 }
@@ -180,6 +186,14 @@ pub(crate) struct Scratch {
     pub inputs: Vec<ContactInput>,
     pub contacts_back: Vec<Contact>,
     pub joint_impulses_back: Vec<(u64, JointImpulses)>,
+    /// The solve's island groups and the temporaries of their permutations.
+    pub groups: SolverGroups,
+    pub permute_buffers: PermuteBuffers,
+    pub joint_entities_tmp: Vec<hecs::Entity>,
+    pub joint_thresholds_tmp: Vec<JointThresholds>,
+    pub contact_of_constraint_tmp: Vec<u32>,
+    /// Per-chunk outputs of the parallel narrowphase.
+    pub narrowphase_chunks: Vec<NarrowphaseChunk>,
 }
 
 /// Settings, caches and scratch of one physics world.
@@ -342,17 +356,47 @@ impl PhysicsContext {
             slop: settings.contact_slop,
             push_max: settings.contact_push_max_velocity,
         };
-        solver::solve(
-            &mut scratch.solver_bodies,
+        // Group the constraints by island (permuting them and what runs parallel to them),
+        // then solve the groups, in parallel when allowed: bit-identical either way.
+        scratch.groups.build(
+            ConstraintArrays {
+                joints: &mut scratch.joint_constraints,
+                joint_side: (
+                    Buffered {
+                        data: &mut scratch.joint_entities,
+                        tmp: &mut scratch.joint_entities_tmp,
+                    },
+                    Buffered {
+                        data: &mut scratch.joint_thresholds,
+                        tmp: &mut scratch.joint_thresholds_tmp,
+                    },
+                ),
+                contacts: &mut scratch.contact_constraints,
+                contact_side: Buffered {
+                    data: &mut scratch.contact_of_constraint,
+                    tmp: &mut scratch.contact_of_constraint_tmp,
+                },
+            },
+            &mut scratch.permute_buffers,
+            &scratch.solver_bodies,
             &scratch.integration,
+            &scratch.kinds,
+            self.islands.roots(),
+        );
+        scratch.groups.solve(
+            &mut scratch.solver_bodies,
             &mut scratch.joint_constraints,
             &mut scratch.contact_constraints,
-            &settings,
-            &contact_params,
-            &joint_params,
-            substeps,
-            h,
+            &SolveParams {
+                settings: &settings,
+                contact_params: &contact_params,
+                joint_params: &joint_params,
+                substeps,
+                h,
+            },
+            settings.parallel,
         );
+        stats.solver_groups = scratch.groups.len();
         stats.timings.solve = lap();
         // 9. Store impulses.
         self.store_impulses(world);
@@ -495,8 +539,10 @@ impl PhysicsContext {
         s.began = began;
         s.touching_next = std::mem::replace(&mut self.touching, next);
 
-        // Joints: force and torque from the last substep's impulses (joint entity order).
+        // Joints: force and torque from the last substep's impulses, in joint entity order
+        // (the solve grouped the joints by island: sorted below).
         let inv_h = 1.0 / h.max(f32::MIN_POSITIVE);
+        let first_joint_event = self.events.len();
         for ((jc, &joint), t) in s
             .joint_constraints
             .iter()
@@ -524,6 +570,14 @@ impl PhysicsContext {
                 });
             }
         }
+
+        // One event per joint at most: an unstable sort keeps the order and allocates nothing.
+        self.events[first_joint_event..].sort_unstable_by_key(|e| match e {
+            PhysicsEvent::JointBroke { joint, .. } | PhysicsEvent::JointForce { joint, .. } => {
+                joint.to_bits().get()
+            }
+            _ => u64::MAX,
+        });
 
         // Sleep: woken first, then put to sleep, each in entity order.
         let first_wake_event = self.events.len();
@@ -775,99 +829,59 @@ impl PhysicsContext {
     }
 
     fn update_contacts(&mut self) {
+        use rayon::prelude::*;
         let s = &mut self.scratch;
         // Double-buffered: last step's list is read while this step's is filled, then they swap.
         let old = std::mem::take(&mut self.contacts);
         let mut new_contacts = std::mem::take(&mut s.contacts_back);
         new_contacts.clear();
-        for &(p, q) in &s.pairs {
-            let (ba, bb) = (
-                s.proxy_body[p as usize] as usize,
-                s.proxy_body[q as usize] as usize,
-            );
-            // Order the pair by entity bits so keys and normals are stable.
-            let (p, q, ba, bb) = if s.entities[ba].to_bits() <= s.entities[bb].to_bits() {
-                (p, q, ba, bb)
-            } else {
-                (q, p, bb, ba)
-            };
-            let (ea, eb) = (s.entities[ba], s.entities[bb]);
-            let sleeping_pair = (s.sleeping[ba] || s.kinds[ba] != BodyKind::Dynamic)
-                && (s.sleeping[bb] || s.kinds[bb] != BodyKind::Dynamic);
-            if sleeping_pair {
-                // Keep the sleeping pair's manifolds as they were.
-                let lo =
-                    old.partition_point(|c| c.key() < (ea.to_bits().get(), eb.to_bits().get(), 0));
-                for c in old[lo..]
-                    .iter()
-                    .take_while(|c| c.entity_a == ea && c.entity_b == eb)
-                {
-                    new_contacts.push(*c);
-                }
-                continue;
+        let inputs = PairInputs {
+            proxy_body: &s.proxy_body,
+            entities: &s.entities,
+            sleeping: &s.sleeping,
+            kinds: &s.kinds,
+            proxy_collider: &s.proxy_collider,
+            proxy_pose: &s.proxy_pose,
+            proxy_sweep: &s.proxy_sweep,
+            speculative_distance: self.settings.speculative_distance,
+            old: &old,
+        };
+        if self.settings.parallel && s.pairs.len() >= 4 * NARROWPHASE_CHUNK {
+            // Fixed-size chunks, each into its own buffer, joined in chunk order: the sort
+            // below gives the same list whatever ran where.
+            let chunks = s.pairs.len().div_ceil(NARROWPHASE_CHUNK);
+            if s.narrowphase_chunks.len() < chunks {
+                s.narrowphase_chunks.resize_with(chunks, Default::default);
             }
-            let (ca, cb) = (&s.proxy_collider[p as usize], &s.proxy_collider[q as usize]);
-            if !ca.filter.allows(&cb.filter) {
-                continue;
+            s.pairs
+                .par_chunks(NARROWPHASE_CHUNK)
+                .zip(s.narrowphase_chunks[..chunks].par_iter_mut())
+                .for_each(|(pairs, out)| {
+                    out.contacts.clear();
+                    out.matched = 0;
+                    for &(p, q) in pairs {
+                        inputs.collide_pair(
+                            p,
+                            q,
+                            &mut out.contacts,
+                            &mut out.manifolds,
+                            &mut out.matched,
+                        );
+                    }
+                });
+            for out in &s.narrowphase_chunks[..chunks] {
+                new_contacts.extend_from_slice(&out.contacts);
+                self.matched_points += out.matched;
             }
-            let margin = self.settings.speculative_distance
-                + s.proxy_sweep[p as usize]
-                + s.proxy_sweep[q as usize];
-            s.manifold_scratch.clear();
-            narrowphase::collide(
-                &ca.shape,
-                &s.proxy_pose[p as usize],
-                &cb.shape,
-                &s.proxy_pose[q as usize],
-                margin,
-                &mut s.manifold_scratch,
-            );
-            for m in &s.manifold_scratch {
-                let mut contact = Contact {
-                    entity_a: ea,
-                    entity_b: eb,
-                    manifold: *m,
-                    impulses: Default::default(),
-                };
-                // Warm start from the same features of last step's manifold; a point whose
-                // features changed (a reference face that flipped between two nearly parallel
-                // faces) takes the impulse of the old point it sits on, if one is that close.
-                if let Ok(i) = old.binary_search_by(|c| c.key().cmp(&contact.key())) {
-                    let prev = &old[i];
-                    let prev_points = prev.manifold.points();
-                    let mut used = [false; MAX_MANIFOLD_POINTS];
-                    let mut unmatched = [false; MAX_MANIFOLD_POINTS];
-                    for (k, point) in m.points().iter().enumerate() {
-                        match prev_points.iter().position(|pp| pp.id == point.id) {
-                            Some(j) if !used[j] => {
-                                contact.impulses[k] = prev.impulses[j];
-                                used[j] = true;
-                                self.matched_points += 1;
-                            }
-                            _ => unmatched[k] = true,
-                        }
-                    }
-                    if prev.manifold.normal.dot(m.normal) > 0.99 {
-                        for (k, point) in m.points().iter().enumerate() {
-                            if !unmatched[k] {
-                                continue;
-                            }
-                            let mut best = (MATCH_DISTANCE * MATCH_DISTANCE, usize::MAX);
-                            for (j, pp) in prev_points.iter().enumerate() {
-                                let d2 = (pp.point - point.point).length_squared();
-                                if !used[j] && d2 < best.0 {
-                                    best = (d2, j);
-                                }
-                            }
-                            if best.1 != usize::MAX {
-                                contact.impulses[k] = prev.impulses[best.1];
-                                used[best.1] = true;
-                                self.matched_points += 1;
-                            }
-                        }
-                    }
-                }
-                new_contacts.push(contact);
+        } else {
+            for &(p, q) in &s.pairs {
+                inputs.collide_pair(
+                    p,
+                    q,
+                    &mut new_contacts,
+                    &mut s.manifold_scratch,
+                    &mut self.matched_points,
+                );
             }
         }
         new_contacts.sort_unstable_by_key(|c| c.key());
@@ -1141,6 +1155,132 @@ impl PhysicsContext {
             *vel = Velocity::default();
         }
         Ok(())
+    }
+}
+
+/// Pairs per narrowphase work item when the narrowphase runs in parallel.
+const NARROWPHASE_CHUNK: usize = 64;
+
+/// One work item's output of the parallel narrowphase, kept for its capacity.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct NarrowphaseChunk {
+    contacts: Vec<Contact>,
+    manifolds: Vec<ContactManifold>,
+    matched: usize,
+}
+
+/// What the narrowphase of one pair reads.
+struct PairInputs<'a> {
+    proxy_body: &'a [u32],
+    entities: &'a [hecs::Entity],
+    sleeping: &'a [bool],
+    kinds: &'a [BodyKind],
+    proxy_collider: &'a [Collider],
+    proxy_pose: &'a [Pose],
+    proxy_sweep: &'a [f32],
+    speculative_distance: f32,
+    /// Last step's contacts, sorted by key.
+    old: &'a [Contact],
+}
+
+impl PairInputs<'_> {
+    /// The contacts of proxy pair (p, q), warm-started from last step's, appended to `out`.
+    fn collide_pair(
+        &self,
+        p: u32,
+        q: u32,
+        out: &mut Vec<Contact>,
+        manifolds: &mut Vec<ContactManifold>,
+        matched: &mut usize,
+    ) {
+        let s = self;
+        let old = self.old;
+        let (ba, bb) = (
+            s.proxy_body[p as usize] as usize,
+            s.proxy_body[q as usize] as usize,
+        );
+        // Order the pair by entity bits so keys and normals are stable.
+        let (p, q, ba, bb) = if s.entities[ba].to_bits() <= s.entities[bb].to_bits() {
+            (p, q, ba, bb)
+        } else {
+            (q, p, bb, ba)
+        };
+        let (ea, eb) = (s.entities[ba], s.entities[bb]);
+        let sleeping_pair = (s.sleeping[ba] || s.kinds[ba] != BodyKind::Dynamic)
+            && (s.sleeping[bb] || s.kinds[bb] != BodyKind::Dynamic);
+        if sleeping_pair {
+            // Keep the sleeping pair's manifolds as they were.
+            let lo = old.partition_point(|c| c.key() < (ea.to_bits().get(), eb.to_bits().get(), 0));
+            for c in old[lo..]
+                .iter()
+                .take_while(|c| c.entity_a == ea && c.entity_b == eb)
+            {
+                out.push(*c);
+            }
+            return;
+        }
+        let (ca, cb) = (&s.proxy_collider[p as usize], &s.proxy_collider[q as usize]);
+        if !ca.filter.allows(&cb.filter) {
+            return;
+        }
+        let margin =
+            self.speculative_distance + s.proxy_sweep[p as usize] + s.proxy_sweep[q as usize];
+        manifolds.clear();
+        narrowphase::collide(
+            &ca.shape,
+            &s.proxy_pose[p as usize],
+            &cb.shape,
+            &s.proxy_pose[q as usize],
+            margin,
+            manifolds,
+        );
+        for m in manifolds.iter() {
+            let mut contact = Contact {
+                entity_a: ea,
+                entity_b: eb,
+                manifold: *m,
+                impulses: Default::default(),
+            };
+            // Warm start from the same features of last step's manifold; a point whose
+            // features changed (a reference face that flipped between two nearly parallel
+            // faces) takes the impulse of the old point it sits on, if one is that close.
+            if let Ok(i) = old.binary_search_by(|c| c.key().cmp(&contact.key())) {
+                let prev = &old[i];
+                let prev_points = prev.manifold.points();
+                let mut used = [false; MAX_MANIFOLD_POINTS];
+                let mut unmatched = [false; MAX_MANIFOLD_POINTS];
+                for (k, point) in m.points().iter().enumerate() {
+                    match prev_points.iter().position(|pp| pp.id == point.id) {
+                        Some(j) if !used[j] => {
+                            contact.impulses[k] = prev.impulses[j];
+                            used[j] = true;
+                            *matched += 1;
+                        }
+                        _ => unmatched[k] = true,
+                    }
+                }
+                if prev.manifold.normal.dot(m.normal) > 0.99 {
+                    for (k, point) in m.points().iter().enumerate() {
+                        if !unmatched[k] {
+                            continue;
+                        }
+                        let mut best = (MATCH_DISTANCE * MATCH_DISTANCE, usize::MAX);
+                        for (j, pp) in prev_points.iter().enumerate() {
+                            let d2 = (pp.point - point.point).length_squared();
+                            if !used[j] && d2 < best.0 {
+                                best = (d2, j);
+                            }
+                        }
+                        if best.1 != usize::MAX {
+                            contact.impulses[k] = prev.impulses[best.1];
+                            used[best.1] = true;
+                            *matched += 1;
+                        }
+                    }
+                }
+            }
+            out.push(contact);
+        }
     }
 }
 

@@ -30,6 +30,11 @@ pub struct Islands {
 }
 
 impl Islands {
+    /// Per dense id: the root (smallest dense id) of its island, as of the last `build`.
+    pub(crate) fn roots(&self) -> &[u32] {
+        &self.root
+    }
+
     fn find(&mut self, mut i: u32) -> u32 {
         while self.parent[i as usize] != i {
             let p = self.parent[i as usize];

@@ -45,6 +45,13 @@ pub struct Settings {
     pub sleep_angular_threshold: f32,
     /// How long a whole island must be idle before it sleeps (s).
     pub time_to_sleep: f32,
+    /// Whether independent islands are solved in parallel on the current rayon thread pool
+    /// (the global one, or the one a `ThreadPool::install` runs the step in). The results are
+    /// bit-identical either way and whatever the number of threads; false keeps the step on
+    /// the calling thread. Called from outside any rayon pool, a step hands its work over
+    /// through rayon's shared queue, which allocates a small block about every 63 steps; a game
+    /// loop running inside `ThreadPool::install` allocates nothing.
+    pub parallel: bool,
 }
 
 impl Default for Settings {
@@ -69,6 +76,7 @@ impl Default for Settings {
             sleep_linear_threshold: 0.05,
             sleep_angular_threshold: 0.05,
             time_to_sleep: 0.5,
+            parallel: true,
         }
     }
 }

@@ -46,9 +46,12 @@ fn a_settled_heap_steps_without_allocating() {
         can_sleep: false,
         ..HumanoidOptions::default()
     };
-    for k in 0..3 {
+    // Two heaps 10 m apart: two islands, solved in parallel (rayon's hand-off is covered).
+    for k in 0..6 {
+        let x = if k < 3 { 0.0 } else { 10.0 };
+        let k = k % 3;
         let at = Pose::new(
-            Vec3::new(0.2 * k as f32, 0.6 + 0.5 * k as f32, 0.0),
+            Vec3::new(x + 0.2 * k as f32, 0.6 + 0.5 * k as f32, 0.0),
             Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
         );
         let h = scenes::spawn_capsule_humanoid(&mut world, &at, options).unwrap();
@@ -67,13 +70,50 @@ fn a_settled_heap_steps_without_allocating() {
         physics.step(&mut world, 1.0 / 60.0).unwrap();
         physics.drain_events().for_each(drop);
     }
-    ALLOCATIONS.store(0, Ordering::Relaxed);
-    COUNTING.store(true, Ordering::Relaxed);
+    // Serial, on the calling thread.
+    physics.settings.parallel = false;
+    let (n, _) = count_allocations(|| steps(&mut physics, &mut world));
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 120 serial steps of a settled world"
+    );
+    // In parallel, the loop running inside a rayon pool (as a game loop would: from outside,
+    // each step's hand-off to the pool goes through rayon's global queue, which allocates a
+    // block every 63 hand-offs).
+    physics.settings.parallel = true;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let (n, groups) = pool.install(|| {
+        // The pool's threads start (and allocate) in the background: let them settle first.
+        steps(&mut physics, &mut world);
+        count_allocations(|| steps(&mut physics, &mut world))
+    });
+    assert!(
+        groups >= 2,
+        "two heaps should make two solver groups: {groups}"
+    );
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 120 parallel steps of a settled world"
+    );
+}
+
+/// 120 steps; returns the most solver groups of a step.
+fn steps(physics: &mut PhysicsContext, world: &mut hecs::World) -> usize {
+    let mut groups = 0;
     for _ in 0..120 {
-        physics.step(&mut world, 1.0 / 60.0).unwrap();
+        groups = groups.max(physics.step(world, 1.0 / 60.0).unwrap().solver_groups);
         physics.drain_events().for_each(drop);
     }
+    groups
+}
+
+fn count_allocations<T>(f: impl FnOnce() -> T) -> (usize, T) {
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+    let out = f();
     COUNTING.store(false, Ordering::Relaxed);
-    let n = ALLOCATIONS.load(Ordering::Relaxed);
-    assert_eq!(n, 0, "{n} allocations in 120 steps of a settled world");
+    (ALLOCATIONS.load(Ordering::Relaxed), out)
 }

@@ -6,10 +6,12 @@
 //! indexed by dense body id; nothing in the substep loop allocates or hashes.
 //!
 //! Files: `body.rs` (solver bodies and integrators), `softness.rs` (soft rows), `contact.rs`
-//! (contact constraint), `joint.rs` (the 6-DOF joint).
+//! (contact constraint), `joint.rs` (the 6-DOF joint), `groups.rs` (the step split into
+//! independent island groups, solved in parallel with results identical to a serial solve).
 
 pub mod body;
 pub mod contact;
+pub mod groups;
 pub mod joint;
 pub mod softness;
 
