@@ -9,6 +9,13 @@
 //! - `supervised_stance_4` / `supervised_stance_12`: one frame of the shipped humanoid in quiet
 //!   stance (supervisor + balance + physics step) at 4 and at 12 substeps (the character
 //!   settings), after 1 s of settling, side by side;
+//!   Every 120 frames the simulation is restored to its state after the settling second (the
+//!   restore is not timed), so every sample is of a standing, balancing character; the
+//!   physics runs on the calling thread (`Settings::parallel` off).
+//! - `crowd/N` (N = 50, 100, 200, 500, 1000): one frame of N shipped humanoids standing and
+//!   balancing on a 2 m grid at the character settings (12 substeps), islands solved in
+//!   parallel on the global rayon pool; `crowd_serial/500` the same on one thread. Restored
+//!   every 60 frames like the stance.
 //! - `pile160_step`: pile160 L at 4 substeps after 100 steps, while the ragdolls are landing.
 //!   Criterion times consecutive steps, so the samples span roughly steps 100 to 400 of the
 //!   pile; `cargo bench -p marionette-peers` times the whole 500-step run step by step.
@@ -60,27 +67,97 @@ fn box_stack_10(c: &mut Criterion) {
     bench_steps(c, "box_stack_10", &mut scene);
 }
 
-/// One supervised frame of the shipped humanoid standing, at `substeps`.
-fn supervised_stance(c: &mut Criterion, substeps: u32) {
+/// Builds `count` shipped humanoids on a 2 m grid under ragdoll + balance at `substeps`, lets
+/// them settle for 1 s and returns the simulation with its snapshot.
+fn standing_crowd(
+    count: usize,
+    substeps: u32,
+    parallel: bool,
+    name: &str,
+) -> (
+    marionette::controllers::Simulation,
+    marionette::controllers::SimulationSnapshot,
+) {
     use marionette::controllers::{ControllerRegistry, SceneFile};
-    let name = format!("supervised_stance_{substeps}");
     let mut scene = SceneFile::single("humanoid", &["ragdoll", "balance"]);
     scene.physics.substeps = Some(substeps);
+    let side = (count as f32).sqrt().ceil() as usize;
+    let template = scene.characters[0].clone();
+    scene.characters = (0..count)
+        .map(|k| {
+            let mut c = template.clone();
+            c.name = Some(format!("c{k}"));
+            c.position = [2.0 * (k % side) as f32, 2.0 * (k / side) as f32];
+            c
+        })
+        .collect();
     let mut sim = match scene.build(&ControllerRegistry::with_builtins()) {
         Ok(sim) => sim,
         Err(e) => panic!("{name}: {e}"),
     };
     sim.physics.settings.sleeping = false;
+    sim.physics.settings.parallel = parallel;
     if let Err(e) = sim.run_for(1.0) {
         panic!("{name}: setup failed: {e}");
     }
-    c.bench_function(&name, |b| {
-        b.iter(|| {
-            if let Err(e) = black_box(&mut sim).step() {
+    let snapshot = match sim.snapshot() {
+        Ok(s) => s,
+        Err(e) => panic!("{name}: snapshot failed: {e}"),
+    };
+    (sim, snapshot)
+}
+
+/// Times frames of `sim`, restoring `snapshot` (untimed) every `period` frames.
+fn bench_frames(
+    b: &mut criterion::Bencher<'_>,
+    sim: &mut marionette::controllers::Simulation,
+    snapshot: &marionette::controllers::SimulationSnapshot,
+    period: u64,
+    name: &str,
+) {
+    let mut frame = 0u64;
+    b.iter_custom(|iters| {
+        let mut total = Duration::ZERO;
+        for _ in 0..iters {
+            if frame.is_multiple_of(period)
+                && let Err(e) = sim.restore(snapshot)
+            {
+                panic!("{name}: restore failed: {e}");
+            }
+            frame += 1;
+            let start = std::time::Instant::now();
+            if let Err(e) = black_box(&mut *sim).step() {
                 panic!("{name}: step failed: {e}");
             }
-        })
+            total += start.elapsed();
+        }
+        total
     });
+}
+
+/// One supervised frame of the shipped humanoid standing, at `substeps`.
+fn supervised_stance(c: &mut Criterion, substeps: u32) {
+    let name = format!("supervised_stance_{substeps}");
+    let (mut sim, snapshot) = standing_crowd(1, substeps, false, &name);
+    c.bench_function(&name, |b| bench_frames(b, &mut sim, &snapshot, 120, &name));
+}
+
+fn crowd(c: &mut Criterion) {
+    let mut group = c.benchmark_group("crowd");
+    for count in [50usize, 100, 200, 500, 1000] {
+        let name = format!("crowd/{count}");
+        let (mut sim, snapshot) = standing_crowd(count, 12, true, &name);
+        group.bench_function(count.to_string(), |b| {
+            bench_frames(b, &mut sim, &snapshot, 60, &name)
+        });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("crowd_serial");
+    let (mut sim, snapshot) = standing_crowd(500, 12, false, "crowd_serial/500");
+    group.bench_function("500", |b| {
+        bench_frames(b, &mut sim, &snapshot, 60, "crowd_serial/500")
+    });
+    group.finish();
 }
 
 fn supervised_stance_4(c: &mut Criterion) {
@@ -115,4 +192,14 @@ criterion_group!(
     targets = pile160_step
 );
 
-criterion_main!(small, pile);
+// Up to half a second a frame (1000 characters): the fewest samples criterion takes.
+criterion_group!(
+    name = crowds;
+    config = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
+    targets = crowd
+);
+
+criterion_main!(small, pile, crowds);

@@ -403,6 +403,9 @@ impl SceneFile {
         ControllerError,
     > {
         let mut models = Vec::with_capacity(self.characters.len());
+        type ModelKey = (String, Option<PathBuf>, Option<PathBuf>);
+        let mut loaded: Vec<(ModelKey, (marionette_rig::SkinnedModel, RagdollSettings))> =
+            Vec::new();
         let mut sim = Simulation::new(self.physics.settings(), self.dt)?;
         let floor_y = self.floor.as_ref().map_or(0.0, |f| f.height);
         if let Some(f) = &self.floor {
@@ -449,7 +452,16 @@ impl SceneFile {
             } else {
                 self.resolve(Path::new(&c.model)).display().to_string()
             };
-            let (skinned, settings) = load_model(&model, limits.as_deref(), properties.as_deref())?;
+            // Characters of the same model share one load (a crowd builds its rig once).
+            let key = (model.clone(), limits.clone(), properties.clone());
+            let (skinned, settings) = match loaded.iter().find(|(k, _)| *k == key) {
+                Some((_, pair)) => pair.clone(),
+                None => {
+                    let pair = load_model(&model, limits.as_deref(), properties.as_deref())?;
+                    loaded.push((key, pair.clone()));
+                    pair
+                }
+            };
             let character = Character::spawn_standing(
                 &name,
                 &mut sim.world,

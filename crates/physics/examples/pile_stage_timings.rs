@@ -53,4 +53,15 @@ fn main() {
         points / steps
     );
     println!("largest island and group counts: {islands} islands, {groups} solver groups");
+    let m = scene.context.memory_report();
+    println!(
+        "memory: {} bodies x {} B, {} joints x {} B, {} manifolds x {} B in the solver's arrays; buffers hold {:.2} MiB",
+        m.bodies,
+        m.bytes_per_body,
+        m.joints,
+        m.bytes_per_joint,
+        m.manifolds,
+        m.bytes_per_manifold,
+        m.buffer_bytes as f64 / (1024.0 * 1024.0)
+    );
 }

@@ -1169,6 +1169,13 @@ pub(crate) struct NarrowphaseChunk {
     matched: usize,
 }
 
+impl NarrowphaseChunk {
+    fn buffer_bytes(&self) -> usize {
+        crate::memory::capacity_bytes(&self.contacts)
+            + crate::memory::capacity_bytes(&self.manifolds)
+    }
+}
+
 /// What the narrowphase of one pair reads.
 struct PairInputs<'a> {
     proxy_body: &'a [u32],
@@ -1285,6 +1292,58 @@ impl PairInputs<'_> {
 }
 
 impl Scratch {
+    /// Total capacity of the scratch buffers (bytes).
+    pub(crate) fn buffer_bytes(&self) -> usize {
+        use crate::memory::capacity_bytes as c;
+        let mut total = 0;
+        total += c(&self.joint_order);
+        total += c(&self.entities);
+        total += c(&self.kinds);
+        total += c(&self.sleeping);
+        total += c(&self.solver_bodies);
+        total += c(&self.integration);
+        total += c(&self.world_com);
+        total += c(&self.local_com);
+        total += c(&self.dense_of);
+        total += c(&self.proxy_body);
+        total += c(&self.proxy_pose);
+        total += c(&self.proxy_aabb);
+        total += c(&self.proxy_sweep);
+        total += c(&self.proxy_collider);
+        total += c(&self.body_proxy);
+        total += c(&self.plane_proxies);
+        total += c(&self.bvh_aabbs);
+        total += c(&self.bvh_proxy);
+        total += c(&self.pairs);
+        total += c(&self.manifold_scratch);
+        total += c(&self.contact_constraints);
+        total += c(&self.contact_of_constraint);
+        total += c(&self.joint_constraints);
+        total += c(&self.joint_entities);
+        total += c(&self.joint_thresholds);
+        total += c(&self.kinematic_targets);
+        total += c(&self.was_sleeping);
+        total += c(&self.touching_next);
+        total += c(&self.began);
+        total += c(&self.jointed_pairs);
+        total += c(&self.partner_start);
+        total += c(&self.partner_fill);
+        total += c(&self.partners);
+        total += c(&self.inputs);
+        total += c(&self.contacts_back);
+        total += c(&self.joint_impulses_back);
+        total += c(&self.joint_entities_tmp);
+        total += c(&self.joint_thresholds_tmp);
+        total += c(&self.contact_of_constraint_tmp);
+        total += self.groups.buffer_bytes();
+        total += c(&self.permute_buffers.joints) + c(&self.permute_buffers.contacts);
+        total += c(&self.narrowphase_chunks);
+        for chunk in &self.narrowphase_chunks {
+            total += chunk.buffer_bytes();
+        }
+        total
+    }
+
     /// Whether body `i` is solved this step: awake dynamic or kinematic.
     #[inline]
     pub(crate) fn solved(&self, i: usize) -> bool {

@@ -30,6 +30,17 @@ pub struct Islands {
 }
 
 impl Islands {
+    /// Total capacity of the buffers (bytes).
+    pub(crate) fn buffer_bytes(&self) -> usize {
+        use crate::memory::capacity_bytes as c;
+        c(&self.parent)
+            + c(&self.root)
+            + c(&self.awake)
+            + c(&self.min_idle)
+            + c(&self.can_sleep)
+            + c(&self.edges)
+    }
+
     /// Per dense id: the root (smallest dense id) of its island, as of the last `build`.
     pub(crate) fn roots(&self) -> &[u32] {
         &self.root

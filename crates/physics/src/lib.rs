@@ -5,7 +5,8 @@
 //!
 //! The step reads top to bottom (see [`PhysicsContext::step`]): broadphase -> narrowphase ->
 //! islands -> solver substeps (integrate velocities, warm start, solve, integrate positions,
-//! relax) -> restitution -> store impulses -> sleep.
+//! relax) -> restitution -> store impulses -> sleep. Awake islands are solved as independent
+//! groups, in parallel on rayon when [`Settings::parallel`] is set, with bit-identical results.
 #![deny(missing_docs)]
 // `!(x > 0.0)` is how this crate rejects NaN along with non-positive values: keep it.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -20,6 +21,7 @@ pub mod events;
 pub mod islands;
 pub mod joint;
 pub mod math;
+pub mod memory;
 pub mod narrowphase;
 pub mod query;
 pub mod scenes;
@@ -39,6 +41,7 @@ pub use joint::{
     AxisMotion, Drive, Joint, JointAxis, JointMassScale, OrientationDrive, Spring, SwingLimit,
 };
 pub use math::Pose;
+pub use memory::MemoryReport;
 pub use settings::Settings;
 pub use shape::{Aabb, ConvexHull, MassProperties, Shape, TriMesh};
 pub use snapshot::{PhysicsSnapshot, state_hash};

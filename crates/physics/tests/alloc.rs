@@ -100,6 +100,47 @@ fn a_settled_heap_steps_without_allocating() {
     );
 }
 
+/// The buffers stop growing once the world stops changing: the memory report's buffer bytes
+/// are the same after 120 more steps of a settled heap, and the per-item figures are those of
+/// the solver's arrays.
+#[test]
+fn buffers_stay_flat_once_settled() {
+    let mut world = hecs::World::new();
+    scenes::spawn_ground(&mut world);
+    for k in 0..3 {
+        let at = Pose::new(
+            Vec3::new(0.2 * k as f32, 0.6 + 0.5 * k as f32, 0.0),
+            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        );
+        scenes::spawn_capsule_humanoid(&mut world, &at, HumanoidOptions::default()).unwrap();
+    }
+    let mut physics = PhysicsContext::new(Settings {
+        sleeping: false,
+        ..Settings::default()
+    });
+    steps(&mut physics, &mut world);
+    steps(&mut physics, &mut world);
+    let before = physics.memory_report();
+    steps(&mut physics, &mut world);
+    let after = physics.memory_report();
+    println!("{after:?}");
+    assert_eq!(after.buffer_bytes, before.buffer_bytes, "the buffers grew");
+    assert_eq!(
+        (after.bodies, after.joints),
+        (58, 54),
+        "ground + 3 x 19 bodies, 3 x 18 joints"
+    );
+    // Everything the report counts per item is held at least once in the buffers.
+    let items = after.bodies * after.bytes_per_body / 2
+        + after.joints * after.bytes_per_joint / 2
+        + after.manifolds * after.bytes_per_manifold / 2;
+    assert!(
+        after.buffer_bytes >= items,
+        "{} < {items}",
+        after.buffer_bytes
+    );
+}
+
 /// 120 steps; returns the most solver groups of a step.
 fn steps(physics: &mut PhysicsContext, world: &mut hecs::World) -> usize {
     let mut groups = 0;

@@ -126,6 +126,26 @@ impl SolverGroups {
         self.groups.len()
     }
 
+    /// Total capacity of the buffers (bytes).
+    pub(crate) fn buffer_bytes(&self) -> usize {
+        use crate::memory::capacity_bytes as c;
+        c(&self.groups)
+            + c(&self.body_ids)
+            + c(&self.write_back)
+            + c(&self.bodies)
+            + c(&self.integration)
+            + c(&self.joint_global)
+            + c(&self.contact_global)
+            + c(&self.group_of_key)
+            + c(&self.joint_group)
+            + c(&self.contact_group)
+            + c(&self.joint_perm)
+            + c(&self.contact_perm)
+            + c(&self.fill)
+            + c(&self.stamp)
+            + c(&self.local)
+    }
+
     /// True when the last step had no group.
     pub fn is_empty(&self) -> bool {
         self.groups.is_empty()
