@@ -353,8 +353,15 @@ struct EdgeAxis {
 }
 
 /// Edge query over the edge pairs that build faces of the Minkowski difference; `None` when no
-/// pair does. Stops early once a pair separates by more than `margin`.
-fn edge_query(a: &Poly, b: &Poly, b_to_a: &Pose, margin: f32) -> Option<EdgeAxis> {
+/// pair does. Stops early once a pair separates by more than `margin`. Edges that `filter`
+/// rules out are skipped.
+fn edge_query(
+    a: &Poly,
+    b: &Poly,
+    b_to_a: &Pose,
+    margin: f32,
+    filter: &EdgeFilter,
+) -> Option<EdgeAxis> {
     let centre_a = a.interior_point();
     let mut best: Option<EdgeAxis> = None;
     // A's edges are read once per chunk into a stack array (points, direction, the face
@@ -362,29 +369,40 @@ fn edge_query(a: &Poly, b: &Poly, b_to_a: &Pose, margin: f32) -> Option<EdgeAxis
     const CHUNK: usize = 64;
     let mut edges_a = [EdgeA::default(); CHUNK];
     let count_a = a.edge_count();
-    let mut first = 0;
-    while first < count_a {
-        let n = (count_a - first).min(CHUNK);
-        for (k, slot) in edges_a[..n].iter_mut().enumerate() {
-            let (pa, na) = a.solid_edge(first + k);
-            let dir = pa[1] - pa[0];
-            *slot = EdgeA {
-                p: pa,
-                dir,
-                dir_len_sq: dir.length_squared(),
-                n: na,
-                n_cross: na[0].cross(na[1]),
-            };
+    let mut next = 0;
+    while next < count_a {
+        let mut n = 0;
+        while n < CHUNK && next < count_a {
+            let (pa, na) = a.solid_edge(next);
+            if filter.keeps_a(pa) {
+                let dir = pa[1] - pa[0];
+                edges_a[n] = EdgeA {
+                    index: next,
+                    p: pa,
+                    dir,
+                    dir_len_sq: dir.length_squared(),
+                    n: na,
+                    n_cross: na[0].cross(na[1]),
+                };
+                n += 1;
+            }
+            next += 1;
+        }
+        if n == 0 {
+            break;
         }
         for eb in 0..b.edge_count() {
             let (qb, arc_b) = b.minkowski_edge(eb, b_to_a);
+            if !filter.keeps_b(qb) {
+                continue;
+            }
             let dir_b = qb[1] - qb[0];
             let dir_b_len_sq = dir_b.length_squared();
             let arc_plane = match arc_b {
                 GaussArc::Short(c, d) => c.cross(d),
                 GaussArc::HalfCircle { plane, .. } => plane,
             };
-            for (k, ea) in edges_a[..n].iter().enumerate() {
+            for ea in &edges_a[..n] {
                 // The Gauss-map test, its cheapest half first: does A's arc reach B's circle?
                 let da = ea.n[0].dot(arc_plane);
                 let db = ea.n[1].dot(arc_plane);
@@ -423,7 +441,7 @@ fn edge_query(a: &Poly, b: &Poly, b_to_a: &Pose, margin: f32) -> Option<EdgeAxis
                 if best.is_none_or(|e| separation > e.separation) {
                     best = Some(EdgeAxis {
                         separation,
-                        edge_a: first + k,
+                        edge_a: ea.index,
                         edge_b: eb,
                         axis,
                         a: ea.p,
@@ -435,14 +453,90 @@ fn edge_query(a: &Poly, b: &Poly, b_to_a: &Pose, margin: f32) -> Option<EdgeAxis
                 }
             }
         }
-        first += n;
     }
     best
+}
+
+/// Which edges can give the winning edge axis of two overlapping solids, from slabs along the
+/// best face axes (A's frame).
+///
+/// Why it is exact: for overlapping solids the origin lies inside the Minkowski difference
+/// `A - B`, and the face plane of `A - B` nearest to it (the best SAT axis) holds the origin's
+/// projection *within* that face (the nearest boundary point of a convex polytope from inside
+/// is the foot on its nearest face plane). For an edge-edge face that means the two edges have points
+/// `p` (on A) and `q` (on B) with `|p - q|` equal to the penetration `d` along that axis, and
+/// for the axis to beat the best face axis, `d` is less than that face's penetration `d_max`.
+/// Along a face plane of A (normal `n`, offset `h`, B reaching down to `h + s`), `q` lies in B
+/// so `n.q >= h + s`, and `p` within `d_max` of it: A's edge must reach above
+/// `h + s - d_max`, and B's edge below `h + d_max`, since `n.p <= h`. The same holds with B's
+/// best face. Shallow contacts keep only the edges near the contact, which turns the
+/// O(E_a E_b) query into a handful of pairs.
+#[derive(Clone, Copy, Debug)]
+struct EdgeFilter {
+    /// Slabs `(n, a_reaches_above, a_reaches_below, b_reaches_above, b_reaches_below)`: an
+    /// edge is kept when its end points' largest `n.x` is at least the `above` bound and their
+    /// smallest is at most the `below` bound.
+    slabs: [(Vec3, f32, f32, f32, f32); 2],
+}
+
+impl EdgeFilter {
+    /// Keeps every edge.
+    const ALL: EdgeFilter = EdgeFilter {
+        slabs: [(
+            Vec3::ZERO,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+        ); 2],
+    };
+
+    fn reaches(p: [Vec3; 2], n: Vec3, above: f32, below: f32) -> bool {
+        let (x, y) = (n.dot(p[0]), n.dot(p[1]));
+        x.max(y) >= above && x.min(y) <= below
+    }
+
+    fn keeps_a(&self, p: [Vec3; 2]) -> bool {
+        self.slabs
+            .iter()
+            .all(|&(n, above, below, _, _)| Self::reaches(p, n, above, below))
+    }
+
+    fn keeps_b(&self, q: [Vec3; 2]) -> bool {
+        self.slabs
+            .iter()
+            .all(|&(n, _, _, above, below)| Self::reaches(q, n, above, below))
+    }
+}
+
+/// For two separated polytopes at GJK distance `distance`: true when no edge axis could change
+/// what `collide_polys` decides from the face axes, so skipping the edge query changes nothing.
+///
+/// No axis separates the two by more than their distance, and GJK's distance is an upper
+/// bound of it (its simplex lies inside the Minkowski difference; a little slack covers
+/// rounding). An edge axis is chosen only when it beats the best face by the axis tolerance,
+/// which a separation of at most `distance` cannot when `distance` is within that tolerance
+/// of the best face. Its only other effect is through `best` (between the best face and
+/// `distance`) on the choice of A's or B's face, which both ends of that range must agree on.
+fn edges_cannot_matter(best_face: f32, face_a: f32, distance: f32) -> bool {
+    if !(best_face >= 0.0 && distance.is_finite()) {
+        return false;
+    }
+    let d = distance * (1.0 + 1e-5) + 1e-7;
+    let tolerance = |best: f32| AXIS_REL_TOLERANCE * best.abs() + AXIS_ABS_TOLERANCE;
+    if d > best_face + tolerance(best_face) {
+        return false;
+    }
+    // `face_a < best - tolerance(best)` picks B's face; the bound grows with `best`.
+    let (low, high) = (best_face - tolerance(best_face), d - tolerance(d));
+    face_a < low || face_a >= high
 }
 
 /// One edge of A, prepared for the edge query.
 #[derive(Clone, Copy, Default)]
 struct EdgeA {
+    /// Its index in A's edge list.
+    index: usize,
     p: [Vec3; 2],
     dir: Vec3,
     dir_len_sq: f32,
@@ -458,6 +552,20 @@ fn collide_polys(
     pose_b: &Pose,
     margin: f32,
     out: &mut ContactManifold,
+) -> bool {
+    collide_polys_with(a, pose_a, b, pose_b, margin, out, false)
+}
+
+/// [`collide_polys`]; `exhaustive` runs the whole edge query on every pair (the reference the
+/// pruning is tested against).
+fn collide_polys_with(
+    a: &Poly,
+    pose_a: &Pose,
+    b: &Poly,
+    pose_b: &Pose,
+    margin: f32,
+    out: &mut ContactManifold,
+    exhaustive: bool,
 ) -> bool {
     out.count = 0;
     if !(pose_a.is_finite() && pose_b.is_finite() && margin.is_finite()) {
@@ -491,7 +599,47 @@ fn collide_polys(
     if face_b.separation > margin || face_b.separation.is_nan() {
         return false;
     }
-    let edge = edge_query(a, b, &b_to_a, margin);
+    let best_face = face_a.separation.max(face_b.separation);
+    // Overlapping solids: only edges near the contact can beat the best face (see
+    // `EdgeFilter`). The bound carries a little slack for rounding.
+    let filter =
+        if !exhaustive && gap.overlapping && best_face < 0.0 && !matches!(b, Poly::Triangle(..)) {
+            let d_max = -best_face * (1.0 + 1e-3) + 1e-5;
+            let (na, ha) = a.face_plane(face_a.face);
+            let (nb_local, hb_local) = b.face_plane(face_b.face);
+            let nb = b_to_a.transform_vector(nb_local);
+            let hb = hb_local + nb.dot(b_to_a.position);
+            EdgeFilter {
+                slabs: [
+                    (
+                        na,
+                        ha + face_a.separation - d_max,
+                        f32::INFINITY,
+                        f32::NEG_INFINITY,
+                        ha + d_max,
+                    ),
+                    (
+                        nb,
+                        f32::NEG_INFINITY,
+                        hb + d_max,
+                        hb + face_b.separation - d_max,
+                        f32::INFINITY,
+                    ),
+                ],
+            }
+        } else {
+            EdgeFilter::ALL
+        };
+    // Apart and the faces already decide (see `edges_cannot_matter`): skip the O(E_a E_b)
+    // edge query, the cost of most resting and speculative pairs.
+    let edge = if !exhaustive
+        && !gap.overlapping
+        && edges_cannot_matter(best_face, face_a.separation, gap.distance)
+    {
+        None
+    } else {
+        edge_query(a, b, &b_to_a, margin, &filter)
+    };
     if edge.is_some_and(|e| e.separation > margin) {
         return false;
     }
@@ -499,7 +647,6 @@ fn collide_polys(
     // Prefer faces over edges and A's face over B's while each stays within the tolerance of
     // the best axis, so near-ties keep their choice from frame to frame; the chosen axis is
     // never worse than the best by more than the tolerance.
-    let best_face = face_a.separation.max(face_b.separation);
     let best = edge.map_or(best_face, |e| e.separation.max(best_face));
     let tolerance = AXIS_REL_TOLERANCE * best.abs() + AXIS_ABS_TOLERANCE;
     if let Some(e) = edge
@@ -1158,6 +1305,87 @@ mod tests {
             (zs[0] + 0.7).abs() < 1e-4 && (zs[1] - 0.3).abs() < 1e-4,
             "{zs:?}"
         );
+    }
+
+    /// The pruned query (edge filter for overlapping pairs, skipped edge query for separated
+    /// ones) gives exactly the manifold of the exhaustive one, over many poses of two 64-vertex
+    /// hulls and a box, from 3 cm deep to 3 cm apart (within the 2 cm margin and beyond it).
+    #[test]
+    fn pruned_sat_matches_the_exhaustive_one() {
+        // A deterministic point cloud on a squashed ellipsoid: a hull like a limb's.
+        let mut state = 0x2545_f491u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        let mut cloud = |rx: f32, ry: f32, rz: f32| {
+            let points: Vec<Vec3> = (0..200)
+                .map(|_| {
+                    let v = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize();
+                    Vec3::new(v.x * rx, v.y * ry, v.z * rz)
+                })
+                .collect();
+            Shape::ConvexHull(Arc::new(
+                ConvexHull::from_points_reduced(&points, 64).unwrap(),
+            ))
+        };
+        let shapes = [
+            cloud(0.12, 0.3, 0.1),
+            cloud(0.2, 0.15, 0.25),
+            Shape::cuboid(Vec3::new(0.3, 0.1, 0.2)),
+        ];
+        let (mut compared, mut overlapping, mut separated) = (0, 0, 0);
+        for (i, a) in shapes.iter().enumerate() {
+            for b in &shapes[i..] {
+                let (pa, pb) = (Poly::from_shape(a).unwrap(), Poly::from_shape(b).unwrap());
+                for k in 0..100 {
+                    let axis = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize();
+                    let rot_a = Quat::from_scaled_axis(
+                        Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 3.0,
+                    );
+                    let rot_b = Quat::from_scaled_axis(
+                        Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 3.0,
+                    );
+                    // Slide B toward A along `axis` until they touch, then set the gap: from
+                    // 3 cm deep to 3 cm apart.
+                    let pose_a = Pose::new(Vec3::ZERO, rot_a);
+                    let gap = -0.03 + 0.06 * (k as f32 / 99.0);
+                    let mut lo = 0.0f32;
+                    let mut hi = 2.0f32;
+                    for _ in 0..26 {
+                        let mid = 0.5 * (lo + hi);
+                        let pose_b = Pose::new(axis * mid, rot_b);
+                        let mut m = ContactManifold::default();
+                        if collide_polys_with(&pa, &pose_a, &pb, &pose_b, 0.0, &mut m, true)
+                            && m.points().iter().any(|p| p.separation < 0.0)
+                        {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    let pose_b = Pose::new(axis * (hi + gap), rot_b);
+                    let margin = 0.02;
+                    let mut fast = ContactManifold::default();
+                    let mut full = ContactManifold::default();
+                    let hit_fast =
+                        collide_polys_with(&pa, &pose_a, &pb, &pose_b, margin, &mut fast, false);
+                    let hit_full =
+                        collide_polys_with(&pa, &pose_a, &pb, &pose_b, margin, &mut full, true);
+                    assert_eq!(hit_fast, hit_full, "pair {i} pose {k}");
+                    assert_eq!(fast, full, "pair {i} pose {k}: the manifolds differ");
+                    compared += 1;
+                    if gap < 0.0 {
+                        overlapping += 1;
+                    } else {
+                        separated += 1;
+                    }
+                }
+            }
+        }
+        assert!(compared == 600 && overlapping > 200 && separated > 200);
     }
 
     #[test]
