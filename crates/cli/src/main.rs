@@ -7,8 +7,12 @@
 //!   [--directions 8] [--plot FILE.svg|png] [--json]`: the largest impulse the character
 //!   survives in each direction.
 //!
+//! - `marionette crowdplot [--criterion target/criterion] [--plot FILE.svg|png]`: the crowd
+//!   benches' medians (criterion's) as a table and a plot of frame time against crowd size.
+//!
 //! Results go to stdout (JSON with `--json`); progress and logs go to stderr.
 
+mod crowd;
 mod plot;
 mod pushtest;
 mod rig;
@@ -37,6 +41,8 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// For each direction, the largest push the character survives, with a polar plot.
     Pushtest(pushtest::PushtestArgs),
+    /// The crowd benches' medians (from criterion's output) as a table and a plot.
+    Crowdplot(crowd::CrowdplotArgs),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +51,7 @@ fn main() -> ExitCode {
         Command::Rig(args) => rig::run_rig(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Pushtest(args) => pushtest::run(args),
+        Command::Crowdplot(args) => crowd::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

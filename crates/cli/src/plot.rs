@@ -18,7 +18,7 @@ pub fn check_extension(path: &Path) -> Result<(), String> {
 }
 
 /// Registers the bundled font once (plotters' text needs one; no system font is assumed).
-fn register_font() -> Result<(), String> {
+pub fn register_font() -> Result<(), String> {
     static ONCE: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
     ONCE.get_or_init(|| {
         plotters::style::register_font(

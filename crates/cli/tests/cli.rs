@@ -115,3 +115,63 @@ fn pushtest_reports_json_and_writes_plots() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `crowdplot` reads criterion's estimates (written here by hand, in criterion's layout) into
+/// a table with the per-character cost and the one-thread ratio, writes the plot, and says
+/// what to run when there are none.
+#[test]
+fn crowdplot_tabulates_criterion_estimates() {
+    let dir = std::env::temp_dir().join(format!("marionette-crowdplot-{}", std::process::id()));
+    let write = |group: &str, n: usize, median_ns: f64| {
+        let d = dir.join(group).join(n.to_string()).join("new");
+        std::fs::create_dir_all(&d).unwrap();
+        let json = format!(
+            r#"{{"mean":{{"point_estimate":{median_ns}}},"median":{{"point_estimate":{median_ns}}}}}"#
+        );
+        std::fs::write(d.join("estimates.json"), json).unwrap();
+    };
+    write("crowd", 50, 10.0e6);
+    write("crowd", 100, 25.0e6);
+    write("crowd_serial", 100, 40.0e6);
+    let plot = dir.join("crowd.svg");
+    let out = marionette(&[
+        "crowdplot",
+        "--criterion",
+        dir.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8(out.stdout).unwrap();
+    let row = |n: &str| {
+        table
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(n))
+            .unwrap_or_else(|| panic!("no row {n} in\n{table}"))
+            .to_owned()
+    };
+    // 10 ms for 50 characters: 0.2 ms each, within the 16.7 ms of a frame.
+    assert!(
+        row("50").contains("0.200 ms") && row("50").contains("yes"),
+        "{table}"
+    );
+    // 25 ms: not real time; one thread 40 ms, 1.60 times as long.
+    assert!(
+        row("100").contains("no") && row("100").contains("(1.60x)"),
+        "{table}"
+    );
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("characters"));
+    let empty = marionette(&[
+        "crowdplot",
+        "--criterion",
+        dir.join("none").to_str().unwrap(),
+    ]);
+    assert!(!empty.status.success());
+    assert!(String::from_utf8_lossy(&empty.stderr).contains("cargo bench"));
+    std::fs::remove_dir_all(&dir).ok();
+}
