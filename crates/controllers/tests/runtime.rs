@@ -6,16 +6,23 @@ use marionette_controllers::scene::load_model;
 use marionette_physics::glam::{Quat, Vec2, Vec3};
 use marionette_physics::{BodyKind, PhysicsContext, Pose, RigidBody, Velocity};
 
-fn setup() -> (
+type Setup = (
     hecs::World,
     PhysicsContext,
     marionette_rig::SkinnedModel,
     marionette_rig::RagdollSettings,
     Character,
-) {
+);
+
+fn setup() -> Setup {
+    setup_with(marionette_controllers::character_settings())
+}
+
+/// The shipped humanoid standing on the floor (y = 0) of a world with these physics settings.
+fn setup_with(physics_settings: marionette_physics::Settings) -> Setup {
     let (model, settings) = load_model("humanoid", None, None).unwrap();
     let mut world = hecs::World::new();
-    let mut physics = PhysicsContext::new(marionette_controllers::character_settings());
+    let mut physics = PhysicsContext::new(physics_settings);
     let ch = Character::spawn_standing(
         "runner",
         &mut world,
@@ -278,23 +285,11 @@ fn balance_stands_at_other_time_scales() {
 /// substeps, over the last of three seconds, with mass-ratio conditioning `max_ratio`.
 fn hanging_gaps(max_ratio: Option<f32>) -> (f32, f32) {
     use marionette_physics::{Settings, scenes};
-    let (_model, settings) = load_model("humanoid", None, None).unwrap();
-    let mut world = hecs::World::new();
-    let mut physics = PhysicsContext::new(Settings {
+    let (mut world, mut physics, _model, _settings, ch) = setup_with(Settings {
         substeps: 4,
         sleeping: false,
         ..Settings::default()
     });
-    let ch = Character::spawn_standing(
-        "h",
-        &mut world,
-        &mut physics,
-        &settings,
-        0.0,
-        Vec2::ZERO,
-        0.0,
-    )
-    .unwrap();
     for &e in &ch.bodies {
         world.get::<&mut Pose>(e).unwrap().position.y += 1.5;
     }
