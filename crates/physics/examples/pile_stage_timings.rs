@@ -27,14 +27,6 @@ fn main() {
         sum.finish += t.finish;
         pairs += st.candidate_pairs;
         groups = groups.max(st.solver_groups);
-        if std::env::var("TRACE").is_ok() {
-            eprintln!(
-                "groups {} islands {} solve {:.2} ms",
-                st.solver_groups,
-                st.islands,
-                st.timings.solve * 1e3
-            );
-        }
         islands = islands.max(st.islands);
         points += st.contact_points;
     }
