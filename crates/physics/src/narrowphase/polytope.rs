@@ -47,6 +47,10 @@ const AXIS_ABS_TOLERANCE: f32 = 5.0e-4;
 /// cross product is noise and the face axes already cover that direction.
 const PARALLEL_SIN_SQ: f32 = 1.0e-6;
 
+/// Slack (m) of the face query's skip test, far above the rounding of one point's height over a
+/// plane (plus 1e-6 of the plane's offset), so a face it skips could not have won.
+const FACE_SKIP_SLACK: f32 = 1.0e-5;
+
 /// Contact points closer than this (squared, m^2) count as one when reducing a manifold.
 const DUPLICATE_DIST_SQ: f32 = 1.0e-10;
 /// Twice the area (m^2) below which a candidate adds nothing to the contact polygon.
@@ -318,20 +322,39 @@ struct FaceAxis {
 
 /// Face query: every face plane of `reference` against the support point of `other` in the
 /// opposite direction. Stops early once a face separates by more than `margin`.
-fn face_query(reference: &Poly, other: &Poly, other_to_ref: &Pose, margin: f32) -> FaceAxis {
+///
+/// A face's separation is the least height of `other` over its plane, so it is at most the
+/// height of any one point of `other`: of the deepest point found so far. A face where that
+/// point already stands lower than the best separation (with slack for rounding) cannot win,
+/// and its support scan is skipped; `exhaustive` scans every face (the reference of the tests).
+fn face_query(
+    reference: &Poly,
+    other: &Poly,
+    other_to_ref: &Pose,
+    margin: f32,
+    exhaustive: bool,
+) -> FaceAxis {
     let mut best = FaceAxis {
         separation: f32::NEG_INFINITY,
         face: 0,
     };
+    let mut probe: Option<Vec3> = None;
     for f in 0..reference.face_count() {
         let (n, d) = reference.face_plane(f);
+        if let (false, Some(p)) = (exhaustive, probe)
+            && n.dot(p) - d < best.separation - (FACE_SKIP_SLACK + 1e-6 * d.abs())
+        {
+            continue;
+        }
         let (_, v) = other.support(other_to_ref.inverse_transform_vector(-n));
-        let separation = n.dot(other_to_ref.transform_point(v)) - d;
+        let w = other_to_ref.transform_point(v);
+        let separation = n.dot(w) - d;
         if separation > best.separation {
             best = FaceAxis {
                 separation,
                 face: f,
             };
+            probe = Some(w);
             if separation > margin {
                 break;
             }
@@ -591,11 +614,11 @@ fn collide_polys_with(
         return false;
     }
 
-    let face_a = face_query(a, b, &b_to_a, margin);
+    let face_a = face_query(a, b, &b_to_a, margin, exhaustive);
     if face_a.separation > margin || face_a.separation.is_nan() {
         return false;
     }
-    let face_b = face_query(b, a, &a_to_b, margin);
+    let face_b = face_query(b, a, &a_to_b, margin, exhaustive);
     if face_b.separation > margin || face_b.separation.is_nan() {
         return false;
     }
@@ -1307,8 +1330,9 @@ mod tests {
         );
     }
 
-    /// The pruned query (edge filter for overlapping pairs, skipped edge query for separated
-    /// ones) gives exactly the manifold of the exhaustive one, over many poses of two 64-vertex
+    /// The pruned query (faces skipped by the deepest point so far, edge filter for overlapping
+    /// pairs, skipped edge query for separated ones) gives exactly the manifold of the
+    /// exhaustive one, over many poses of two 64-vertex
     /// hulls and a box, from 3 cm deep to 3 cm apart (within the 2 cm margin and beyond it).
     #[test]
     fn pruned_sat_matches_the_exhaustive_one() {
