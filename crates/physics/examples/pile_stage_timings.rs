@@ -1,6 +1,7 @@
 //! Where the time of a pile160 step goes: per-stage wall-clock milliseconds over N steps
-//! (default 300) from `StepStats::timings`. A profiling aid; the figures to report come from
-//! the criterion benches and `cargo bench -p marionette-peers`.
+//! (default 300) from `StepStats::timings`, the most islands and solver groups of a step, and
+//! the memory report after the last step. A profiling aid; the timings to report come from the
+//! criterion benches and `cargo bench -p marionette-peers`.
 //!
 //! `cargo run --release -p marionette-physics --example pile_stage_timings -- 300`
 use marionette_physics::StageTimings;

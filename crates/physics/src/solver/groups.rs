@@ -200,22 +200,17 @@ impl SolverGroups {
         let groups = count as usize;
 
         // Stable counting sort of both constraint lists by group.
-        let mut joint_ranges = std::mem::take(&mut self.fill);
-        joint_ranges.clear();
-        counting_sort(
-            &self.joint_group,
-            groups,
-            &mut joint_ranges,
-            &mut self.joint_perm,
-        );
-        let joint_starts_end = joint_ranges.len();
+        let mut starts = std::mem::take(&mut self.fill);
+        starts.clear();
+        counting_sort(&self.joint_group, groups, &mut starts, &mut self.joint_perm);
+        let joint_starts_end = starts.len();
         counting_sort(
             &self.contact_group,
             groups,
-            &mut joint_ranges,
+            &mut starts,
             &mut self.contact_perm,
         );
-        // `joint_ranges` now holds joint starts (groups + 1) then contact starts (groups + 1).
+        // `starts` now holds the joint ranges' starts (groups + 1), then the contacts'.
         if !is_identity(&self.joint_perm) {
             Buffered {
                 data: &mut *joints,
@@ -243,7 +238,7 @@ impl SolverGroups {
         self.groups.clear();
         self.joint_global.clear();
         self.contact_global.clear();
-        let (js, cs) = joint_ranges.split_at(joint_starts_end);
+        let (js, cs) = starts.split_at(joint_starts_end);
         for g in 0..groups {
             let start = self.body_ids.len() as u32;
             let stamp = g as u32 + 1;
@@ -304,7 +299,7 @@ impl SolverGroups {
         self.integration.clear();
         self.integration
             .extend(self.body_ids.iter().map(|&i| integration[i as usize]));
-        self.fill = joint_ranges;
+        self.fill = starts;
     }
 
     /// Solves every group (in parallel when `parallel` is set and the work is worth it), then
@@ -448,15 +443,11 @@ fn counting_sort(group: &[u32], groups: usize, starts: &mut Vec<u32>, perm: &mut
     }
     perm.clear();
     perm.resize(group.len(), 0);
-    // A running cursor per group: reuse the starts shifted by one slot.
-    let mut cursor_fill = |g: usize| {
-        let at = starts[base + g];
-        starts[base + g] += 1;
-        at
-    };
+    // Each group's start serves as its running cursor while the items are placed.
     for (i, &g) in group.iter().enumerate() {
-        let at = cursor_fill(g as usize);
-        perm[at as usize] = i as u32;
+        let cursor = &mut starts[base + g as usize];
+        perm[*cursor as usize] = i as u32;
+        *cursor += 1;
     }
     // The cursors now hold each group's end = the next group's start: shift back.
     for k in (1..=groups).rev() {
