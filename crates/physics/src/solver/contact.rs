@@ -100,6 +100,11 @@ pub struct ContactConstraint {
     pub count: u32,
     /// The points.
     pub points: [ContactConstraintPoint; 4],
+    /// Each point's relative displacement within the step (B's anchor minus A's, m, world) at
+    /// the bodies' current positions. Positions only change when the solver integrates them,
+    /// so one evaluation per substep serves the relax pass and the next substep's solve.
+    offsets: [Vec3; 4],
+    offsets_valid: bool,
 }
 
 /// What `prepare` needs of one manifold point.
@@ -167,6 +172,8 @@ impl ContactConstraint {
             rolling_impulse: Vec3::ZERO,
             count: inputs.len().min(4) as u32,
             points: Default::default(),
+            offsets: [Vec3::ZERO; 4],
+            offsets_valid: false,
         };
         let (qa_inv, qb_inv) = (a.rotation.inverse(), b.rotation.inverse());
         for (p, input) in c.points.iter_mut().zip(inputs) {
@@ -231,11 +238,19 @@ impl ContactConstraint {
             a.apply_impulse(-impulse, p.anchor_a);
             b.apply_impulse(impulse, p.anchor_b);
         }
-        write_pair(bodies, ia, ib, a, b);
+        write_pair(bodies, ia, ib, &a, &b);
     }
 
     /// One pass over the rows; `use_bias` false is the relax pass (rigid, no position bias).
-    pub fn solve(&mut self, bodies: &mut [SolverBody], params: &ContactParams, use_bias: bool) {
+    /// `refresh` says that the bodies moved since the points' offsets were last evaluated
+    /// (the first pass after integrating positions).
+    pub fn solve(
+        &mut self,
+        bodies: &mut [SolverBody],
+        params: &ContactParams,
+        use_bias: bool,
+        refresh: bool,
+    ) {
         let (ia, ib) = (self.body_a as usize, self.body_b as usize);
         let (mut a, mut b) = (bodies[ia], bodies[ib]);
         let n = self.normal;
@@ -258,12 +273,15 @@ impl ContactConstraint {
 
         // Each point's relative displacement within the step, for the biased rows. Impulses
         // change velocities only, so it holds for both loops below.
-        let mut offsets = [Vec3::ZERO; 4];
-        for (o, p) in offsets.iter_mut().zip(&self.points[..count]) {
-            let ra = a.rotation * p.body_anchor_a;
-            let rb = b.rotation * p.body_anchor_b;
-            *o = (b.delta_position - a.delta_position) + (rb - ra);
+        if refresh || !self.offsets_valid {
+            for (o, p) in self.offsets.iter_mut().zip(&self.points[..count]) {
+                let ra = a.rotation * p.body_anchor_a;
+                let rb = b.rotation * p.body_anchor_b;
+                *o = (b.delta_position - a.delta_position) + (rb - ra);
+            }
+            self.offsets_valid = true;
         }
+        let offsets = self.offsets;
 
         // Friction first: non-penetration, solved last, has the final word.
         let (t1, t2) = (self.tangents[0], self.tangents[1]);
@@ -332,7 +350,7 @@ impl ContactConstraint {
             a.apply_impulse(-pv, p.anchor_a);
             b.apply_impulse(pv, p.anchor_b);
         }
-        write_pair(bodies, ia, ib, a, b);
+        write_pair(bodies, ia, ib, &a, &b);
     }
 
     /// Adds this substep's accumulated impulses to the step's totals (after the relax pass).
@@ -372,7 +390,7 @@ impl ContactConstraint {
                 b.apply_impulse(pv, p.anchor_b);
             }
         }
-        write_pair(bodies, ia, ib, a, b);
+        write_pair(bodies, ia, ib, &a, &b);
     }
 
     /// The static-friction anchor point `i` carries into the next step: kept while it
@@ -400,16 +418,21 @@ impl ContactConstraint {
     }
 }
 
-/// Writes back a pair of bodies; a static body (inverse mass and inertia zero) is never
-/// changed by `apply_impulse`, so writing it back is harmless, and A == B never happens.
+/// Writes back what a pass over a pair changed: the velocities (positions, rotations and
+/// masses are constant within a pass; writing only these keeps the copy-out small). A static
+/// body (inverse mass and inertia zero) is never changed by `apply_impulse`, so writing it
+/// back is harmless, and A == B never happens.
 #[inline(always)]
 pub(crate) fn write_pair(
     bodies: &mut [SolverBody],
     ia: usize,
     ib: usize,
-    a: SolverBody,
-    b: SolverBody,
+    a: &SolverBody,
+    b: &SolverBody,
 ) {
-    bodies[ia] = a;
-    bodies[ib] = b;
+    for (i, body) in [(ia, a), (ib, b)] {
+        let dst = &mut bodies[i];
+        dst.linear_velocity = body.linear_velocity;
+        dst.angular_velocity = body.angular_velocity;
+    }
 }

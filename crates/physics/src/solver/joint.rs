@@ -139,6 +139,22 @@ pub struct JointConstraint {
     /// substep's warm start and solve.
     geometry: Geometry,
     geometry_valid: bool,
+    /// Effective mass and spring map of each drive row (3 linear, 3 angular, 3 orientation)
+    /// at the current geometry: the relax pass and the next substep's solve see the same
+    /// geometry and masses, so one evaluation per substep serves both drive passes.
+    drive_rows: [DriveRow; 9],
+}
+
+/// A drive row's effective mass and spring map, evaluated once per geometry.
+#[derive(Clone, Copy, Debug, Default)]
+enum DriveRow {
+    /// Not evaluated at the current geometry.
+    #[default]
+    Unknown,
+    /// The row carries no impulse (no effective mass, or a vanishing axis).
+    Skip,
+    /// Effective mass (kg or kg m^2) and spring map.
+    Ready(f32, SpringMap),
 }
 
 /// The joint's geometry at the bodies' current state.
@@ -265,6 +281,7 @@ impl JointConstraint {
             rotation_mass: Mat3::ZERO,
             geometry: Geometry::default(),
             geometry_valid: false,
+            drive_rows: [DriveRow::Unknown; 9],
         }
     }
 
@@ -308,15 +325,7 @@ impl JointConstraint {
     /// Writes back what a pass changed: the velocities (the scaled masses stay with the joint).
     #[inline(always)]
     fn store_pair(&self, bodies: &mut [SolverBody], a: &SolverBody, b: &SolverBody) {
-        if self.scaled {
-            for (i, body) in [(self.body_a, a), (self.body_b, b)] {
-                let dst = &mut bodies[i as usize];
-                dst.linear_velocity = body.linear_velocity;
-                dst.angular_velocity = body.angular_velocity;
-            }
-        } else {
-            write_pair(bodies, self.body_a as usize, self.body_b as usize, *a, *b);
-        }
+        write_pair(bodies, self.body_a as usize, self.body_b as usize, a, b);
     }
 
     /// The cached geometry, re-evaluated when the bodies moved or it was never evaluated.
@@ -325,6 +334,7 @@ impl JointConstraint {
         if refresh || !self.geometry_valid {
             self.geometry = self.geometry(a, b);
             self.geometry_valid = true;
+            self.drive_rows = [DriveRow::Unknown; 9];
         }
         self.geometry
     }
@@ -455,8 +465,8 @@ impl JointConstraint {
                     let u = g.linear_axes[k];
                     let c = g.d.dot(u) - drive.target_position;
                     let acc = &mut self.impulses.linear[k][2];
-                    let map = self.drive_maps[k];
-                    linear_drive(&mut a, &mut b, &g, u, c, &drive, map, pass, acc, params);
+                    let row = (self.drive_maps[k], &mut self.drive_rows[k]);
+                    linear_drive(&mut a, &mut b, &g, u, c, &drive, row, pass, acc, params);
                 }
             }
             for k in 0..3 {
@@ -464,8 +474,8 @@ impl JointConstraint {
                     let axis = g.angular_axes[k];
                     let c = wrap_angle(g.angles[k] - drive.target_position);
                     let acc = &mut self.impulses.angular[k][2];
-                    let map = self.drive_maps[3 + k];
-                    angular_drive(&mut a, &mut b, axis, c, &drive, map, pass, acc, params);
+                    let row = (self.drive_maps[3 + k], &mut self.drive_rows[3 + k]);
+                    angular_drive(&mut a, &mut b, axis, c, &drive, row, pass, acc, params);
                 }
             }
             if let Some(od) = self.orientation_drive {
@@ -485,7 +495,7 @@ impl JointConstraint {
                         axes[k],
                         error[k],
                         &drive,
-                        self.drive_maps[6],
+                        (self.drive_maps[6], &mut self.drive_rows[6 + k]),
                         pass,
                         &mut acc,
                         params,
@@ -789,12 +799,11 @@ fn drive_impulse(
     m: f32,
     c: f32,
     drive: &Drive,
-    map: Option<SpringMap>,
+    map: SpringMap,
     pass: DrivePass,
     acc: &mut f32,
     params: &JointParams,
 ) -> f32 {
-    let map = map.unwrap_or_else(|| drive_map(&drive.spring, m, params));
     let v = cdot - drive.target_velocity;
     let (alpha, beta) = match pass {
         DrivePass::First => (map.alpha1, map.beta1),
@@ -811,6 +820,20 @@ fn drive_impulse(
     new - old
 }
 
+/// A drive row's effective mass and map from its `k` (the inverse effective mass); the map
+/// is the precomputed one when the spring does not depend on the mass.
+#[inline(always)]
+fn drive_row(k: f32, map: Option<SpringMap>, drive: &Drive, params: &JointParams) -> DriveRow {
+    if k <= 0.0 {
+        return DriveRow::Skip;
+    }
+    let m = 1.0 / k;
+    DriveRow::Ready(
+        m,
+        map.unwrap_or_else(|| drive_map(&drive.spring, m, params)),
+    )
+}
+
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn linear_drive(
@@ -820,20 +843,24 @@ fn linear_drive(
     u: Vec3,
     c: f32,
     drive: &Drive,
-    map: Option<SpringMap>,
+    (map, row): (Option<SpringMap>, &mut DriveRow),
     pass: DrivePass,
     acc: &mut f32,
     params: &JointParams,
 ) {
     let ra = g.ra + g.d;
-    let rua = ra.cross(u);
-    let rub = g.rb.cross(u);
-    let k = a.inv_mass + b.inv_mass + rua.dot(a.inv_inertia * rua) + rub.dot(b.inv_inertia * rub);
-    if k <= 0.0 {
-        return;
+    if let DriveRow::Unknown = row {
+        let rua = ra.cross(u);
+        let rub = g.rb.cross(u);
+        let k =
+            a.inv_mass + b.inv_mass + rua.dot(a.inv_inertia * rua) + rub.dot(b.inv_inertia * rub);
+        *row = drive_row(k, map, drive, params);
     }
+    let DriveRow::Ready(m, map) = *row else {
+        return;
+    };
     let cdot = u.dot(b.point_velocity(g.rb) - a.point_velocity(ra));
-    let lambda = drive_impulse(cdot, 1.0 / k, c, drive, map, pass, acc, params);
+    let lambda = drive_impulse(cdot, m, c, drive, map, pass, acc, params);
     let p = u * lambda;
     a.apply_impulse(-p, ra);
     b.apply_impulse(p, g.rb);
@@ -847,22 +874,26 @@ fn angular_drive(
     axis: Vec3,
     c: f32,
     drive: &Drive,
-    map: Option<SpringMap>,
+    (map, row): (Option<SpringMap>, &mut DriveRow),
     pass: DrivePass,
     acc: &mut f32,
     params: &JointParams,
 ) {
-    // A vanishing row (the twist row as the swing nears 180 degrees, where twist is
-    // undefined) carries no impulse: its effective mass would be infinite.
-    if axis.length_squared() < MIN_ROW_LENGTH_SQUARED {
-        return;
+    if let DriveRow::Unknown = row {
+        // A vanishing row (the twist row as the swing nears 180 degrees, where twist is
+        // undefined) carries no impulse: its effective mass would be infinite.
+        *row = if axis.length_squared() < MIN_ROW_LENGTH_SQUARED {
+            DriveRow::Skip
+        } else {
+            let k = axis.dot(a.inv_inertia * axis) + axis.dot(b.inv_inertia * axis);
+            drive_row(k, map, drive, params)
+        };
     }
-    let k = axis.dot(a.inv_inertia * axis) + axis.dot(b.inv_inertia * axis);
-    if k <= 0.0 {
+    let DriveRow::Ready(m, map) = *row else {
         return;
-    }
+    };
     let cdot = axis.dot(b.angular_velocity - a.angular_velocity);
-    let lambda = drive_impulse(cdot, 1.0 / k, c, drive, map, pass, acc, params);
+    let lambda = drive_impulse(cdot, m, c, drive, map, pass, acc, params);
     let l = axis * lambda;
     a.apply_angular_impulse(-l);
     b.apply_angular_impulse(l);

@@ -61,7 +61,7 @@ pub fn solve(
                 j.solve(bodies, joint_params, true, it == 0, false);
             }
             for c in contacts.iter_mut() {
-                c.solve(bodies, contact_params, true);
+                c.solve(bodies, contact_params, true, refresh && it == 0);
             }
         }
         integrate_positions(
@@ -76,7 +76,7 @@ pub fn solve(
                 j.solve(bodies, joint_params, false, it == 0, it == 0);
             }
             for c in contacts.iter_mut() {
-                c.solve(bodies, contact_params, false);
+                c.solve(bodies, contact_params, false, it == 0);
             }
         }
         for c in contacts.iter_mut() {
