@@ -117,7 +117,7 @@ fn sole_polygon(
 
 /// Human joint strength caps (N m) by canonical part name of the joint's child; a rough
 /// adult's isometric maxima, rounded down.
-fn human_torque_cap(child_name: &str) -> f32 {
+pub(crate) fn human_torque_cap(child_name: &str) -> f32 {
     let n = child_name;
     if n.starts_with("thigh") || n.starts_with("shin") || n == "spine" || n == "chest" {
         200.0

@@ -575,7 +575,10 @@ pub fn lowest_point(settings: &RagdollSettings) -> f32 {
 }
 
 /// The index of the animation named `clip`, or an error that lists the model's animations.
-fn clip_index(model: &marionette_rig::SkinnedModel, clip: &str) -> Result<usize, ControllerError> {
+pub(crate) fn clip_index(
+    model: &marionette_rig::SkinnedModel,
+    clip: &str,
+) -> Result<usize, ControllerError> {
     model
         .animations
         .iter()

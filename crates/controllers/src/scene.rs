@@ -21,7 +21,7 @@
 //! position = [0.0, 0.0]         # x, z on the floor
 //! facing_deg = 0.0              # about +Y, counter-clockwise seen from above; 0 faces +Z
 //! pose = { animation = "range_of_motion", time = 1.5 }   # optional; default: the bind pose
-//! goal = "stand"                # stand | lie_still
+//! goal = "stand"                # stand | lie_still | follow_animation:CLIP (pose_tracking)
 //! gravity_scale = 1.0           # optional: gravity on its bodies
 //! time_scale = 1.0              # optional: its time runs this many times the world's
 //! mass_conditioning = 4.0       # optional: largest mass ratio its joints see (off if absent)
@@ -189,7 +189,8 @@ pub struct CharacterSection {
     pub facing_deg: f32,
     /// A frame of one of the model's animations to start in (default: the bind pose).
     pub pose: Option<PoseSection>,
-    /// The goal: `stand` (default) or `lie_still`.
+    /// The goal: `stand` (default), `lie_still`, or `follow_animation:CLIP` (a clip of the
+    /// model, for the pose tracker).
     #[serde(default = "default_goal")]
     pub goal: String,
     /// The controllers, the default (fallback) first; `ragdoll` then `balance` if omitted.
@@ -256,11 +257,16 @@ fn scene_error(path: &Path, message: impl Into<String>) -> ControllerError {
 
 /// Parses a goal name.
 pub fn parse_goal(name: &str) -> Result<Goal, ControllerError> {
+    if let Some(clip) = name.strip_prefix("follow_animation:") {
+        return Ok(Goal::FollowAnimation {
+            name: clip.to_owned(),
+        });
+    }
     match name {
         "stand" => Ok(Goal::Stand),
         "lie_still" => Ok(Goal::LieStill),
         other => Err(ControllerError::config(format!(
-            "unknown goal '{other}' (the goals are stand, lie_still)"
+            "unknown goal '{other}' (the goals are stand, lie_still, follow_animation:CLIP)"
         ))),
     }
 }
@@ -440,10 +446,11 @@ impl SceneFile {
                     });
                 }
             }
-            // Build every controller before spawning anything: an unknown name fails early.
-            let mut built = Vec::with_capacity(controllers.len());
+            // An unknown name fails before the model is loaded.
             for cs in &controllers {
-                built.push((registry.create(&cs.name, &cs.params)?, cs.weight));
+                if !registry.contains(&cs.name) {
+                    registry.create(&cs.name, &cs.params)?;
+                }
             }
             let limits = c.limits.as_ref().map(|p| self.resolve(p));
             let properties = c.properties.as_ref().map(|p| self.resolve(p));
@@ -462,6 +469,16 @@ impl SceneFile {
                     pair
                 }
             };
+            // Build every controller before spawning anything.
+            let mut built = Vec::with_capacity(controllers.len());
+            let model_context = crate::registry::ModelContext {
+                model: &skinned,
+                settings: &settings,
+            };
+            for cs in &controllers {
+                let controller = registry.create_for_model(&cs.name, &cs.params, model_context)?;
+                built.push((controller, cs.weight));
+            }
             let character = Character::spawn_standing(
                 &name,
                 &mut sim.world,

@@ -140,7 +140,9 @@ pub enum SwingLimit {
 pub struct OrientationDrive {
     /// Target rotation of frame B in frame A.
     pub target: Quat,
-    /// Target relative angular velocity, in frame A (rad/s).
+    /// Target relative angular velocity of B with respect to A (rad/s), in the target frame
+    /// (frame A turned by `target`): the drive's rows are that frame's axes. For a target
+    /// moving as `q(t)`, that is the body-form rate `2 log(conj(q) dq)/dt`.
     pub target_angular_velocity: Vec3,
     /// The spring.
     pub spring: Spring,
