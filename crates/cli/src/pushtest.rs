@@ -35,7 +35,13 @@ pub struct PushtestArgs {
 
 pub fn run(args: &PushtestArgs) -> Result<(), String> {
     let registry = ControllerRegistry::with_builtins();
-    let mut names: Vec<String> = args.controllers.clone().unwrap_or_else(|| registry.names());
+    // By default every controller that needs no parameters of its own (the pose tracker
+    // needs a clip).
+    let mut names: Vec<String> = args.controllers.clone().unwrap_or_else(|| {
+        let mut names = registry.names();
+        names.retain(|n| !registry.needs_model(n));
+        names
+    });
     for n in &names {
         if !registry.contains(n) {
             return Err(format!(
