@@ -1,8 +1,9 @@
 //! Generates the shipped humanoid, `assets/humanoid.glb`, from our own procedural description:
 //! no external model is read or copied. The generator owns the body plan (joint positions from
 //! anthropometric proportions), the skin (lofted tubes with smooth multi-bone weights), the
-//! range-of-motion clip, and the binary glTF writer; `main` writes the file and loads it back
-//! with the `gltf` crate to check it and print its figures.
+//! range-of-motion clip and the glTF document (the GLB container is `marionette_rig::glb`'s);
+//! `main` writes the file and loads it back with the `gltf` crate to check it and print its
+//! figures.
 //!
 //! Run: `cargo run -p marionette-rig --example make_humanoid -- [--out assets/humanoid.glb]`
 //! (the default output is the workspace's `assets/humanoid.glb`).
@@ -19,6 +20,9 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::PathBuf;
 
 use glam::{DQuat, DVec3};
+use marionette_rig::glb::{
+    ARRAY_BUFFER, AccessorType, ELEMENT_ARRAY_BUFFER, GlbBuilder, UNSIGNED_INT, UNSIGNED_SHORT,
+};
 use serde_json::{Value, json};
 
 /// Standing height of the figure (m), sole to vertex.
@@ -797,67 +801,12 @@ fn clip_times(poses: &[Pose]) -> Vec<f64> {
     times
 }
 
-// ---------------------------------------------------------------------------------------------
-// The binary glTF writer.
-// ---------------------------------------------------------------------------------------------
-
-/// Little-endian binary buffer with 4-byte aligned views.
-#[derive(Default)]
-struct BinBuffer {
-    bytes: Vec<u8>,
-    views: Vec<Value>,
-}
-
-impl BinBuffer {
-    fn view(&mut self, data: &[u8], target: Option<u32>) -> usize {
-        while !self.bytes.len().is_multiple_of(4) {
-            self.bytes.push(0);
-        }
-        let mut view = json!({
-            "buffer": 0,
-            "byteOffset": self.bytes.len(),
-            "byteLength": data.len(),
-        });
-        if let Some(t) = target {
-            view["target"] = json!(t);
-        }
-        self.bytes.extend_from_slice(data);
-        self.views.push(view);
-        self.views.len() - 1
-    }
-}
-
-fn f32_bytes(values: impl IntoIterator<Item = f32>) -> Vec<u8> {
-    values.into_iter().flat_map(f32::to_le_bytes).collect()
-}
-
-const FLOAT: u32 = 5126;
-const UNSIGNED_SHORT: u32 = 5123;
-const UNSIGNED_INT: u32 = 5125;
-const ARRAY_BUFFER: u32 = 34962;
-const ELEMENT_ARRAY_BUFFER: u32 = 34963;
-
-/// Component-wise min and max of `n`-component f32 elements, as JSON numbers.
-fn min_max(values: &[f32], n: usize) -> (Value, Value) {
-    let mut lo = vec![f32::INFINITY; n];
-    let mut hi = vec![f32::NEG_INFINITY; n];
-    for chunk in values.chunks(n) {
-        for (k, &v) in chunk.iter().enumerate() {
-            lo[k] = lo[k].min(v);
-            hi[k] = hi[k].max(v);
-        }
-    }
-    let to_json = |v: Vec<f32>| json!(v.into_iter().map(f64::from).collect::<Vec<_>>());
-    (to_json(lo), to_json(hi))
-}
-
 /// Generates the humanoid and returns the bytes of its binary glTF (GLB) file. Deterministic:
 /// the same bytes on every run.
 pub fn generate() -> Vec<u8> {
     let body = build_body();
     let joints = joint_positions();
-    let mut bin = BinBuffer::default();
-    let mut accessors: Vec<Value> = Vec::new();
+    let mut glb = GlbBuilder::new();
 
     let positions: Vec<f32> = body
         .positions
@@ -865,19 +814,16 @@ pub fn generate() -> Vec<u8> {
         .flat_map(|p| p.to_array())
         .map(|x| x as f32)
         .collect();
-    let (p_min, p_max) = min_max(&positions, 3);
-    let view = bin.view(&f32_bytes(positions.iter().copied()), Some(ARRAY_BUFFER));
+    glb.f32_accessor(&positions, AccessorType::Vec3, Some(ARRAY_BUFFER), true);
     let count = body.positions.len();
-    accessors.push(json!({"bufferView": view, "componentType": FLOAT, "count": count, "type": "VEC3", "min": p_min, "max": p_max}));
 
-    let normals = body
+    let normals: Vec<f32> = body
         .normals
         .iter()
         .flat_map(|n| n.to_array())
-        .map(|x| x as f32);
-    let view = bin.view(&f32_bytes(normals), Some(ARRAY_BUFFER));
-    accessors
-        .push(json!({"bufferView": view, "componentType": FLOAT, "count": count, "type": "VEC3"}));
+        .map(|x| x as f32)
+        .collect();
+    glb.f32_accessor(&normals, AccessorType::Vec3, Some(ARRAY_BUFFER), false);
 
     let joint_bytes: Vec<u8> = body
         .influences
@@ -885,13 +831,11 @@ pub fn generate() -> Vec<u8> {
         .flatten()
         .flat_map(|(b, _)| b.to_le_bytes())
         .collect();
-    let view = bin.view(&joint_bytes, Some(ARRAY_BUFFER));
-    accessors.push(json!({"bufferView": view, "componentType": UNSIGNED_SHORT, "count": count, "type": "VEC4"}));
+    let view = glb.view(&joint_bytes, Some(ARRAY_BUFFER));
+    glb.accessor(json!({"bufferView": view, "componentType": UNSIGNED_SHORT, "count": count, "type": "VEC4"}));
 
-    let weights = body.influences.iter().flatten().map(|(_, w)| *w);
-    let view = bin.view(&f32_bytes(weights), Some(ARRAY_BUFFER));
-    accessors
-        .push(json!({"bufferView": view, "componentType": FLOAT, "count": count, "type": "VEC4"}));
+    let weights: Vec<f32> = body.influences.iter().flatten().map(|(_, w)| *w).collect();
+    glb.f32_accessor(&weights, AccessorType::Vec4, Some(ARRAY_BUFFER), false);
 
     let indices = body.triangles.iter().flatten().copied();
     let (index_bytes, index_type): (Vec<u8>, u32) = if count <= u16::MAX as usize {
@@ -902,44 +846,42 @@ pub fn generate() -> Vec<u8> {
     } else {
         (indices.flat_map(u32::to_le_bytes).collect(), UNSIGNED_INT)
     };
-    let view = bin.view(&index_bytes, Some(ELEMENT_ARRAY_BUFFER));
-    accessors.push(json!({"bufferView": view, "componentType": index_type, "count": body.triangles.len() * 3, "type": "SCALAR"}));
+    let view = glb.view(&index_bytes, Some(ELEMENT_ARRAY_BUFFER));
+    glb.accessor(json!({"bufferView": view, "componentType": index_type, "count": body.triangles.len() * 3, "type": "SCALAR"}));
 
     // Bind pose = rest pose: identity rotations, so each inverse bind matrix is the
     // translation by minus the joint's world position (column-major).
-    let ibm = joints.iter().flat_map(|p| {
-        let mut m = [0.0f32; 16];
-        m[0] = 1.0;
-        m[5] = 1.0;
-        m[10] = 1.0;
-        m[15] = 1.0;
-        m[12] = -p.x as f32;
-        m[13] = -p.y as f32;
-        m[14] = -p.z as f32;
-        m
-    });
-    let view = bin.view(&f32_bytes(ibm), None);
-    let ibm_accessor = accessors.len();
-    accessors
-        .push(json!({"bufferView": view, "componentType": FLOAT, "count": 19, "type": "MAT4"}));
+    let ibm: Vec<f32> = joints
+        .iter()
+        .flat_map(|p| {
+            let mut m = [0.0f32; 16];
+            m[0] = 1.0;
+            m[5] = 1.0;
+            m[10] = 1.0;
+            m[15] = 1.0;
+            m[12] = -p.x as f32;
+            m[13] = -p.y as f32;
+            m[14] = -p.z as f32;
+            m
+        })
+        .collect();
+    let ibm_accessor = glb.f32_accessor(&ibm, AccessorType::Mat4, None, false);
 
     // The clip: every bone but the root gets a rotation channel over the shared key times.
     let poses = clip_poses();
     let times: Vec<f32> = clip_times(&poses).into_iter().map(|t| t as f32).collect();
-    let (t_min, t_max) = min_max(&times, 1);
-    let view = bin.view(&f32_bytes(times.iter().copied()), None);
-    let time_accessor = accessors.len();
-    accessors.push(json!({"bufferView": view, "componentType": FLOAT, "count": times.len(), "type": "SCALAR", "min": t_min, "max": t_max}));
+    let time_accessor = glb.f32_accessor(&times, AccessorType::Scalar, None, true);
     let mut samplers = Vec::new();
     let mut channels = Vec::new();
     for bone in 1..19 {
-        let quats = poses.iter().flat_map(|pose| {
-            let q = pose[bone].normalize();
-            [q.x, q.y, q.z, q.w].map(|c| c as f32)
-        });
-        let view = bin.view(&f32_bytes(quats), None);
-        let output = accessors.len();
-        accessors.push(json!({"bufferView": view, "componentType": FLOAT, "count": poses.len(), "type": "VEC4"}));
+        let quats: Vec<f32> = poses
+            .iter()
+            .flat_map(|pose| {
+                let q = pose[bone].normalize();
+                [q.x, q.y, q.z, q.w].map(|c| c as f32)
+            })
+            .collect();
+        let output = glb.f32_accessor(&quats, AccessorType::Vec4, None, false);
         channels
             .push(json!({"sampler": samplers.len(), "target": {"node": bone, "path": "rotation"}}));
         samplers.push(json!({"input": time_accessor, "output": output, "interpolation": "LINEAR"}));
@@ -963,9 +905,6 @@ pub fn generate() -> Vec<u8> {
         .collect();
     nodes.push(json!({"name": "humanoid_body", "mesh": 0, "skin": 0}));
 
-    while !bin.bytes.len().is_multiple_of(4) {
-        bin.bytes.push(0);
-    }
     let document = json!({
         "asset": {
             "version": "2.0",
@@ -993,65 +932,9 @@ pub fn generate() -> Vec<u8> {
             },
         }],
         "animations": [{"name": CLIP_NAME, "samplers": samplers, "channels": channels}],
-        "accessors": accessors,
-        "bufferViews": bin.views,
-        "buffers": [{"byteLength": bin.bytes.len()}],
     });
-    write_glb(&document, &bin.bytes)
-}
-
-/// Writes `value` as compact JSON with object keys sorted, so the bytes do not depend on
-/// whether serde_json's map keeps insertion order (a feature another crate may turn on).
-fn canonical_json(value: &Value, out: &mut String) {
-    match value {
-        Value::Array(items) => {
-            out.push('[');
-            for (i, item) in items.iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                canonical_json(item, out);
-            }
-            out.push(']');
-        }
-        Value::Object(map) => {
-            let mut entries: Vec<(&String, &Value)> = map.iter().collect();
-            entries.sort_by(|a, b| a.0.cmp(b.0));
-            out.push('{');
-            for (i, (key, item)) in entries.into_iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                out.push_str(&Value::String(key.clone()).to_string());
-                out.push(':');
-                canonical_json(item, out);
-            }
-            out.push('}');
-        }
-        scalar => out.push_str(&scalar.to_string()),
-    }
-}
-
-/// Packs a JSON document and its binary chunk into a GLB container.
-fn write_glb(document: &Value, bin: &[u8]) -> Vec<u8> {
-    let mut text = String::new();
-    canonical_json(document, &mut text);
-    let mut json_bytes = text.into_bytes();
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
-    }
-    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(bin);
-    out
+    glb.finish(document)
+        .expect("the humanoid is a JSON object of well under 4 GiB")
 }
 
 // ---------------------------------------------------------------------------------------------

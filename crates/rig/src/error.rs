@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 use thiserror::Error;
 
-/// Everything that can go wrong when loading a model or building a ragdoll from it.
+/// Everything that can go wrong when loading a model, building a ragdoll from it or
+/// exporting its motion.
 #[derive(Debug, Error)]
 pub enum RigError {
     /// The file could not be read.
@@ -46,6 +47,23 @@ pub enum RigError {
         /// What is wrong, and where (line, bone, field).
         message: String,
     },
+    /// The file could not be written.
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A baked clip (or the GLB it would make) cannot be exported; the model itself is
+    /// checked too, and its problems are [`RigError::InvalidModel`].
+    #[error("cannot export clip '{clip}': {problem}")]
+    Export {
+        /// The clip's name.
+        clip: String,
+        /// What is wrong.
+        problem: ExportProblem,
+    },
     /// The physics engine refused something built from the model.
     #[error("{context}: {source}")]
     Physics {
@@ -54,6 +72,65 @@ pub enum RigError {
         /// The physics error.
         source: marionette_physics::PhysicsError,
     },
+}
+
+/// Why a baked clip cannot be written as a glTF animation ([`RigError::Export`]).
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum ExportProblem {
+    /// The clip has no frame.
+    #[error("the clip has no frame")]
+    EmptyClip,
+    /// The clip has a different number of frame times and frames of matrices.
+    #[error("{times} frame times for {frames} frames of bone matrices")]
+    FrameCount {
+        /// Frame times.
+        times: usize,
+        /// Frames of bone matrices.
+        frames: usize,
+    },
+    /// A frame does not have one matrix per bone of the skeleton.
+    #[error("frame {frame} has {matrices} bone matrices, the skeleton has {bones} bones")]
+    BoneCount {
+        /// The frame (0-based).
+        frame: usize,
+        /// Matrices in that frame.
+        matrices: usize,
+        /// Bones in the skeleton.
+        bones: usize,
+    },
+    /// A frame time is not finite, negative, or not after the previous frame's.
+    #[error("frame {frame} is at t = {time} s: times must be finite, >= 0 and strictly increasing")]
+    FrameTime {
+        /// The frame (0-based).
+        frame: usize,
+        /// Its time (s).
+        time: f32,
+    },
+    /// A bone-to-world matrix holds a NaN or an infinity.
+    #[error("frame {frame}: the matrix of bone '{bone}' is not finite")]
+    NonFiniteTransform {
+        /// The frame (0-based).
+        frame: usize,
+        /// The bone's name.
+        bone: String,
+    },
+    /// A bone-to-world matrix has no rotation in it (a zero or collapsed axis).
+    #[error("frame {frame}: the matrix of bone '{bone}' is degenerate (no rotation)")]
+    DegenerateTransform {
+        /// The frame (0-based).
+        frame: usize,
+        /// The bone's name.
+        bone: String,
+    },
+    /// The GLB would exceed the container's 4 GiB limit.
+    #[error("the GLB would be {bytes} bytes, over the format's 4 GiB limit")]
+    TooLarge {
+        /// Its size.
+        bytes: u64,
+    },
+    /// The glTF document given to the GLB writer is not a JSON object.
+    #[error("the glTF document is not a JSON object")]
+    NotAnObject,
 }
 
 impl RigError {

@@ -81,6 +81,7 @@ use crate::error::RigError;
 use crate::model::{
     Animation, Bone, BoneTrack, MAX_INFLUENCES, Skeleton, SkinnedMesh, SkinnedModel,
 };
+use crate::rigid::{Rigid, nearest_rotation};
 
 /// What to load from a glTF file.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -302,64 +303,6 @@ fn load_bytes(
         buffers: &buffers,
     };
     loader.load(options)
-}
-
-/// Nearest rotation to a linear map (Gram-Schmidt of its columns, right-handed); `None` when
-/// the map is degenerate or not finite.
-fn nearest_rotation(m: Mat3) -> Option<Quat> {
-    let x = m.x_axis.try_normalize()?;
-    let y = (m.y_axis - x * x.dot(m.y_axis)).try_normalize()?;
-    let z = x.cross(y);
-    let q = Quat::from_mat3(&Mat3::from_cols(x, y, z)).normalize();
-    q.is_finite().then_some(q)
-}
-
-/// A rigid transform (rotation and translation).
-#[derive(Clone, Copy, Debug)]
-struct Rigid {
-    rotation: Quat,
-    translation: Vec3,
-}
-
-impl Rigid {
-    const IDENTITY: Rigid = Rigid {
-        rotation: Quat::IDENTITY,
-        translation: Vec3::ZERO,
-    };
-
-    fn from_mat4(m: &Mat4) -> Option<Rigid> {
-        let translation = m.w_axis.truncate();
-        if !translation.is_finite() {
-            return None;
-        }
-        Some(Rigid {
-            rotation: nearest_rotation(Mat3::from_mat4(*m))?,
-            translation,
-        })
-    }
-
-    fn to_mat4(self) -> Mat4 {
-        Mat4::from_rotation_translation(self.rotation, self.translation)
-    }
-
-    fn inverse(self) -> Rigid {
-        let rotation = self.rotation.conjugate();
-        Rigid {
-            rotation,
-            translation: -(rotation * self.translation),
-        }
-    }
-
-    fn mul(self, other: Rigid) -> Rigid {
-        Rigid {
-            rotation: (self.rotation * other.rotation).normalize(),
-            translation: self.translation + self.rotation * other.translation,
-        }
-    }
-
-    fn transform_point(self, p: Vec3) -> Vec3 {
-        self.translation + self.rotation * p
-    }
 }
 
 /// Most components an accessor without a buffer view (zeros plus sparse values) may have.

@@ -7,13 +7,16 @@
 //! The pipeline: load ([`gltf_loader`], [`obj_loader`]) a [`SkinnedModel`] -> build
 //! ([`build`]) a serializable [`RagdollSettings`] (parts, hulls, masses, joints, limits) ->
 //! spawn it into a `hecs::World` as a [`ragdoll::Ragdoll`]. [`limits`] reads and writes the limits file,
-//! [`names`] maps bone names to the canonical ones.
+//! [`names`] maps bone names to the canonical ones. The way back: [`export`] records the
+//! simulated motion as a [`BakedClip`] and writes the model with it as a glTF animation.
 #![deny(missing_docs)]
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod animation;
 pub mod build;
 pub mod error;
+pub mod export;
+pub mod glb;
 pub mod gltf_loader;
 pub mod humanoid;
 pub mod limits;
@@ -21,9 +24,11 @@ pub mod model;
 pub mod names;
 pub mod obj_loader;
 pub mod ragdoll;
+mod rigid;
 pub mod settings;
 
-pub use error::RigError;
+pub use error::{ExportProblem, RigError};
+pub use export::{BakedClip, write_glb, write_glb_file};
 pub use model::{Animation, Bone, BoneTrack, Skeleton, SkinnedMesh, SkinnedModel};
 pub use settings::{
     AngleRange, Frame, JointLimits, JointSettings, LinearRange, PartSettings, PartShape,
