@@ -1,11 +1,14 @@
 //! `marionette simulate`: run a model or a scene headless with the supervisor and pushes,
 //! then print a summary (JSON with `--json`): whether each character fell, each switch of
 //! controller, the COM path, the largest joint error, and whether anything went non-finite.
+//! With `--export`, one character's motion is recorded every frame and written as a glTF
+//! animation of its skinned model (`marionette_rig::export`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 use marionette_controllers::{ControllerRegistry, Push, SceneFile};
+use marionette_rig::BakedClip;
 use serde::Serialize;
 
 #[derive(clap::Args)]
@@ -34,6 +37,22 @@ pub struct SimulateArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    /// Write the skinned model with the simulated motion (every frame) as a glTF animation
+    /// to this .glb file.
+    #[arg(long, value_name = "PATH.glb")]
+    export: Option<PathBuf>,
+    /// The character --export records (its index in the scene; 0 is the first).
+    #[arg(long, default_value_t = 0, requires = "export", value_name = "N")]
+    export_character: usize,
+}
+
+#[derive(Serialize)]
+struct ExportOut {
+    path: String,
+    character: String,
+    frames: usize,
+    bones: usize,
+    bytes: usize,
 }
 
 #[derive(Serialize)]
@@ -89,6 +108,8 @@ struct Summary {
     characters: Vec<CharacterOut>,
     non_finite: bool,
     wall_s: f32,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    export: Option<ExportOut>,
 }
 
 fn round_out(r: &marionette_controllers::BiddingRound) -> SwitchOut {
@@ -138,8 +159,31 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
         }
         (None, None) => return Err("give --model or --scene".into()),
     };
+    if let Some(path) = &args.export {
+        check_export_path(path)?;
+    }
     eprintln!("building the scene...");
-    let mut sim = scene.build(&registry).map_err(|e| e.to_string())?;
+    let (mut sim, models) = scene
+        .build_with_models(&registry)
+        .map_err(|e| e.to_string())?;
+    let mut clip = match &args.export {
+        Some(_) if args.export_character >= sim.characters.len() => {
+            return Err(format!(
+                "--export-character {}: the scene has {} character(s)",
+                args.export_character,
+                sim.characters.len()
+            ));
+        }
+        Some(_) => {
+            let sup = sim
+                .supervisor(args.export_character)
+                .map_err(|e| e.to_string())?;
+            Some(BakedClip::new(sup.character().name.clone()))
+        }
+        None => None,
+    };
+    // The first key is the pose the simulation starts from.
+    record(&sim, &models, args.export_character, clip.as_mut())?;
     for p in &args.pushes {
         let push: Push = p
             .parse()
@@ -183,10 +227,26 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
                 t.touch = Some(sim.time);
             }
         }
+        record(&sim, &models, args.export_character, clip.as_mut())?;
         if frame % 60 == 59 {
             eprintln!("t = {:.1} s", sim.time);
         }
     }
+    let export = match (&args.export, &clip) {
+        (Some(path), Some(clip)) => {
+            let (model, _) = &models[args.export_character];
+            let bytes = marionette_rig::write_glb_file(path, model, clip)
+                .map_err(|e| format!("--export: {e}"))?;
+            Some(ExportOut {
+                path: path.display().to_string(),
+                character: clip.name.clone(),
+                frames: clip.frame_count(),
+                bones: model.skeleton.bones.len(),
+                bytes,
+            })
+        }
+        _ => None,
+    };
     let mut characters = Vec::new();
     for (i, t) in tracks.into_iter().enumerate() {
         let sup = sim.supervisor(i).map_err(|e| e.to_string())?;
@@ -237,6 +297,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
         characters,
         non_finite,
         wall_s: wall.elapsed().as_secs_f32(),
+        export,
     };
     if args.json {
         println!(
@@ -277,6 +338,62 @@ pub fn run(args: &SimulateArgs) -> Result<(), String> {
         if summary.non_finite {
             println!("a body went non-finite");
         }
+        if let Some(e) = &summary.export {
+            println!(
+                "wrote {}: '{}', {} frames ({:.2} s at {:.0} Hz), {} bones, {} bytes",
+                e.path,
+                e.character,
+                e.frames,
+                e.frames.saturating_sub(1) as f32 * summary.dt,
+                1.0 / summary.dt,
+                e.bones,
+                e.bytes
+            );
+        }
     }
     Ok(())
+}
+
+/// `--export` writes binary glTF into an existing folder: refused before the simulation runs,
+/// not after it.
+fn check_export_path(path: &Path) -> Result<(), String> {
+    let is_glb = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    if !is_glb {
+        return Err(format!(
+            "--export {}: the file is binary glTF, give a .glb path",
+            path.display()
+        ));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(format!(
+            "--export {}: no folder {}",
+            path.display(),
+            dir.display()
+        ));
+    }
+    Ok(())
+}
+
+/// Appends the current frame of character `i` to `clip` (when exporting).
+fn record(
+    sim: &marionette_controllers::Simulation,
+    models: &[(
+        marionette_rig::SkinnedModel,
+        marionette_rig::RagdollSettings,
+    )],
+    i: usize,
+    clip: Option<&mut BakedClip>,
+) -> Result<(), String> {
+    let Some(clip) = clip else {
+        return Ok(());
+    };
+    let sup = sim.supervisor(i).map_err(|e| e.to_string())?;
+    clip.record(sim.time, &sim.world, &sup.character().ragdoll, &models[i].1)
+        .map_err(|e| format!("--export: at t = {:.3} s: {e}", sim.time))
 }

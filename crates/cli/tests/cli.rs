@@ -175,3 +175,81 @@ fn crowdplot_tabulates_criterion_estimates() {
     assert!(String::from_utf8_lossy(&empty.stderr).contains("cargo bench"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `simulate --export` records every frame of the character and writes a GLB that our loader
+/// reads back with the clip: 61 keys for 1 s at 60 Hz, the last at 1 s, the pelvis's last
+/// key where the summary's COM is (the pelvis carries the COM of a standing body to within
+/// a few centimetres).
+#[test]
+fn simulate_exports_the_motion_as_gltf() {
+    let dir = std::env::temp_dir().join(format!("marionette-export-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("stance.glb");
+    let out = marionette(&[
+        "simulate",
+        "--model",
+        "humanoid",
+        "--seconds",
+        "1",
+        "--push",
+        "0.2:pelvis:90:30:0.2",
+        "--export",
+        path.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is JSON");
+    let export = &v["export"];
+    assert_eq!(export["frames"], 61);
+    assert_eq!(export["bones"], 19);
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(export["bytes"].as_u64().unwrap(), bytes.len() as u64);
+
+    let model = marionette_rig::gltf_loader::load_gltf(&path, &Default::default()).unwrap();
+    assert_eq!(model.skeleton.bones.len(), 19);
+    let clip = &model.animations[0];
+    assert_eq!(clip.name, export["character"].as_str().unwrap());
+    assert!((clip.duration - 1.0).abs() < 1e-4, "{} s", clip.duration);
+    assert_eq!(clip.tracks.len(), 19);
+    for track in &clip.tracks {
+        assert_eq!(track.rotations.len(), 61);
+        assert_eq!(track.translations.len(), 61);
+    }
+    let pose = marionette_rig::animation::pose_at(&model, 0, clip.duration);
+    let pelvis = pose[model.skeleton.find("pelvis").unwrap()]
+        .w_axis
+        .truncate();
+    let com = &v["characters"][0]["com"]["end_m"];
+    let com = glam::Vec3::new(
+        com[0].as_f64().unwrap() as f32,
+        com[1].as_f64().unwrap() as f32,
+        com[2].as_f64().unwrap() as f32,
+    );
+    let horizontal = glam::Vec2::new(pelvis.x - com.x, pelvis.z - com.z).length();
+    assert!(horizontal < 0.05, "pelvis {pelvis}, COM {com}");
+
+    // The text summary says what it wrote; a path that is not .glb is refused up front.
+    let out = marionette(&[
+        "simulate",
+        "--model",
+        "humanoid",
+        "--seconds",
+        "0.1",
+        "--export",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("7 frames") && text.contains("19 bones"),
+        "{text}"
+    );
+    let out = marionette(&["simulate", "--model", "humanoid", "--export", "x.gltf"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains(".glb"));
+    std::fs::remove_dir_all(&dir).ok();
+}
