@@ -618,6 +618,83 @@ mod tests {
         );
     }
 
+    /// Two root bones (no single skeleton root) and a vertex with 6 influences: the file
+    /// loads back with both roots, the 4 largest weights renormalised, and the keys.
+    #[test]
+    fn two_roots_and_many_influences_load_back() {
+        use crate::gltf_loader::{GltfOptions, load_gltf_slice};
+        use crate::model::{Bone, SkinnedMesh};
+        let bone = |name: &str, parent, head: Vec3| Bone {
+            name: name.into(),
+            parent,
+            bind_transform: Mat4::from_translation(head),
+            rest_local: Mat4::from_translation(head),
+        };
+        let mut bones = vec![bone("a", None, Vec3::ZERO), bone("b", None, Vec3::X)];
+        for k in 0..4 {
+            bones.push(bone(&format!("c{k}"), Some(0), Vec3::Y));
+        }
+        let mut many = [(0u32, 0.0f32); MAX_INFLUENCES];
+        many[..6].copy_from_slice(&[(0, 0.3), (1, 0.1), (2, 0.25), (3, 0.05), (4, 0.2), (5, 0.1)]);
+        let mut one = [(0u32, 0.0f32); MAX_INFLUENCES];
+        one[0] = (1, 2.0);
+        let model = SkinnedModel {
+            source: "/some/where/pair.obj".into(),
+            skeleton: Skeleton { bones },
+            mesh: SkinnedMesh {
+                positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+                normals: vec![Vec3::Z; 3],
+                influences: vec![many, one, one],
+                triangles: vec![[0, 1, 2]],
+            },
+            animations: vec![],
+        };
+        let mut clip = BakedClip::new("pair");
+        for k in 0..3 {
+            let lift = Mat4::from_translation(Vec3::new(0.0, 0.1 * k as f32, 0.0));
+            let frame: Vec<Mat4> = model
+                .skeleton
+                .bones
+                .iter()
+                .map(|b| lift * b.bind_transform)
+                .collect();
+            clip.push_frame(k as f32 * 0.5, &frame);
+        }
+        let bytes = write_glb(&model, &clip).unwrap();
+        let loaded = load_gltf_slice(&bytes, "pair.glb", &GltfOptions::default()).unwrap();
+        let parents: Vec<Option<usize>> = loaded.skeleton.bones.iter().map(|b| b.parent).collect();
+        assert_eq!(
+            parents,
+            vec![None, None, Some(0), Some(0), Some(0), Some(0)]
+        );
+        assert_eq!(loaded.mesh.normals, model.mesh.normals);
+        let mut kept: Vec<(u32, f32)> = loaded.mesh.influences[0]
+            .iter()
+            .copied()
+            .filter(|i| i.1 > 0.0)
+            .collect();
+        kept.sort_by_key(|i| i.0);
+        let total = 0.3 + 0.25 + 0.2 + 0.1;
+        let want = [
+            (0, 0.3 / total),
+            (1, 0.1 / total),
+            (2, 0.25 / total),
+            (4, 0.2 / total),
+        ];
+        assert_eq!(kept.len(), 4, "{kept:?}");
+        for (got, want) in kept.iter().zip(want) {
+            assert_eq!(got.0, want.0);
+            assert!((got.1 - want.1).abs() < 1e-6, "{kept:?}");
+        }
+        assert_eq!(loaded.mesh.influences[1][0], (1, 1.0));
+        let animation = &loaded.animations[0];
+        let b = &animation.tracks[1];
+        assert_eq!(b.translations[2], (1.0, Vec3::new(1.0, 0.2, 0.0)));
+        // The file names come from the source's stem, not its folder.
+        let text = String::from_utf8_lossy(&bytes);
+        assert!(text.contains("\"name\":\"pair\"") && !text.contains("some/where"));
+    }
+
     #[test]
     fn local_keys_are_parent_relative_and_on_one_hemisphere() {
         use crate::model::Bone;
