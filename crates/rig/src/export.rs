@@ -148,10 +148,10 @@ impl BakedClip {
     /// [module documentation](self)), rotations on one hemisphere from key to key (the
     /// first with `w >= 0`). `duration` is the last frame's time.
     ///
-    /// Errors ([`RigError::Export`]): no frame, as many times as frames, a frame without one
-    /// matrix per bone, a time not finite, negative or not after the one before, a matrix
-    /// that is not finite or is degenerate; a skeleton whose parent does not come before its
-    /// child ([`RigError::InvalidModel`]).
+    /// Errors ([`RigError::Export`]): no frame, not as many frame times as frames of
+    /// matrices, a frame without one matrix per bone, a time not finite, negative or not
+    /// after the one before, a matrix that is not finite or is degenerate; a skeleton in
+    /// which a parent does not come before its child ([`RigError::InvalidModel`]).
     pub fn to_animation(&self, skeleton: &Skeleton) -> Result<Animation, RigError> {
         let fail = |problem| {
             Err(RigError::Export {
