@@ -14,7 +14,8 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use marionette_controllers::scene::load_model;
 use marionette_controllers::{
-    ControllerError, ControllerRegistry, Push, SceneFile, Simulation, SimulationSnapshot,
+    ControllerError, ControllerRegistry, PoseTrackingController, PoseTrackingParams, Push,
+    SceneFile, Simulation, SimulationSnapshot,
 };
 use marionette_physics::query::{QueryFilter, Ray, SceneQuery};
 use marionette_rig::{RagdollSettings, SkinnedModel};
@@ -465,7 +466,23 @@ type Built = (Simulation, Vec<CharacterModel>, Option<f32>);
 
 fn build(source: &Source, registry: &ControllerRegistry) -> Result<Built, ViewerError> {
     let scene = source.scene()?;
-    let (sim, models) = scene.build_with_models(registry)?;
+    let (mut sim, models) = scene.build_with_models(registry)?;
+    if let Source::Model(_) = source {
+        // A model with a clip also gets a pose tracker for it (goal "follow" in the
+        // supervisor panel): the upper body follows the clip at half speed, the legs balance.
+        for (i, (model, settings)) in models.iter().enumerate() {
+            let Some(clip) = model.animations.first() else {
+                continue;
+            };
+            let params = PoseTrackingParams {
+                clip: clip.name.clone(),
+                playback_speed: 0.5,
+                ..Default::default()
+            };
+            let tracker = PoseTrackingController::new(model, settings, params)?;
+            sim.supervisor_mut(i)?.add(Box::new(tracker), 1.0)?;
+        }
+    }
     let characters = models
         .into_iter()
         .map(|(model, settings)| CharacterModel { model, settings })

@@ -280,6 +280,11 @@ fn supervisor_panel(ui: &mut Ui, session: &mut ViewerSession, view: &mut ViewSta
             if count > 1 {
                 ui.add(egui::Slider::new(&mut view.character, 0..=count - 1).text("character"));
             }
+            let clips: Vec<String> = session
+                .characters
+                .get(view.character)
+                .map(|c| c.model.animations.iter().map(|a| a.name.clone()).collect())
+                .unwrap_or_default();
             let Ok(mut sup) = session.sim.supervisor_mut(view.character) else {
                 ui.label("no character");
                 return;
@@ -319,12 +324,20 @@ fn supervisor_panel(ui: &mut Ui, session: &mut ViewerSession, view: &mut ViewSta
                     let _ = sup.set_weight(&name, w);
                 }
             }
+            // The clips are offered as goals when a pose tracker is there to follow them.
+            let tracking = sup.names().iter().any(|n| n == "pose_tracking");
             let mut goal = sup.goal().clone();
             egui::ComboBox::from_label("goal")
                 .selected_text(format!("{goal:?}"))
                 .show_ui(ui, |ui| {
                     ui.selectable_value(&mut goal, Goal::Stand, "Stand");
                     ui.selectable_value(&mut goal, Goal::LieStill, "LieStill");
+                    if tracking {
+                        for clip in &clips {
+                            let follow = Goal::FollowAnimation { name: clip.clone() };
+                            ui.selectable_value(&mut goal, follow, format!("Follow '{clip}'"));
+                        }
+                    }
                 });
             if goal != *sup.goal() {
                 sup.set_goal(goal);
