@@ -38,30 +38,36 @@ fn at(direction_deg: f32, r: f64) -> (f64, f64) {
     (-r * a.sin(), r * a.cos())
 }
 
-pub fn polar(report: &PushTestReport, path: &Path) -> Result<(), String> {
+/// A polar plot of one or more push-test reports (one per controller combination, with its
+/// label): the first report's capture-point bound, and each report's largest impulses.
+pub fn polar(reports: &[(String, PushTestReport)], path: &Path) -> Result<(), String> {
     check_extension(path)?;
     register_font()?;
+    if reports.is_empty() {
+        return Err("plot: no report".into());
+    }
     let png = path.extension().and_then(|e| e.to_str()) == Some("png");
     if png {
         let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
-        draw(report, root).map_err(|e| format!("plot: {e}"))
+        draw(reports, root).map_err(|e| format!("plot: {e}"))
     } else {
         let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
-        draw(report, root).map_err(|e| format!("plot: {e}"))
+        draw(reports, root).map_err(|e| format!("plot: {e}"))
     }
 }
 
 fn draw<DB: DrawingBackend>(
-    report: &PushTestReport,
+    reports: &[(String, PushTestReport)],
     root: DrawingArea<DB, plotters::coord::Shift>,
 ) -> Result<(), Box<dyn std::error::Error + 'static>>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    let reach = report
-        .directions
+    let report = &reports[0].1;
+    let reach = reports
         .iter()
+        .flat_map(|(_, r)| r.directions.iter())
         .map(|d| d.max_impulse_ns.max(d.bound_ns))
         .fold(10.0f32, f32::max) as f64;
     let ring = if reach > 60.0 {
@@ -110,16 +116,21 @@ where
             ("sans-serif", 14).into_font(),
         )))?;
     }
+    let closed_of =
+        |report: &PushTestReport,
+         f: &dyn Fn(&marionette_controllers::pushtest::DirectionResult) -> f64| {
+            let mut pts: Vec<(f64, f64)> = report
+                .directions
+                .iter()
+                .map(|d| at(d.direction_deg, f(d)))
+                .collect();
+            if let Some(&first) = pts.first() {
+                pts.push(first);
+            }
+            pts
+        };
     let closed = |f: &dyn Fn(&marionette_controllers::pushtest::DirectionResult) -> f64| {
-        let mut pts: Vec<(f64, f64)> = report
-            .directions
-            .iter()
-            .map(|d| at(d.direction_deg, f(d)))
-            .collect();
-        if let Some(&first) = pts.first() {
-            pts.push(first);
-        }
-        pts
+        closed_of(report, f)
     };
     let bound = closed(&|d| d.bound_ns as f64);
     chart
@@ -131,12 +142,29 @@ where
         .draw_series(LineSeries::new(sixty, RGBColor(120, 160, 255)))?
         .label("60 % of the bound")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(120, 160, 255)));
-    let measured = closed(&|d| d.max_impulse_ns as f64);
-    chart
-        .draw_series(LineSeries::new(measured.clone(), RED.stroke_width(3)))?
-        .label("largest impulse survived")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(3)));
-    chart.draw_series(measured.iter().map(|&p| Circle::new(p, 4, RED.filled())))?;
+    let colours = [
+        RED,
+        RGBColor(0, 150, 0),
+        RGBColor(200, 120, 0),
+        MAGENTA,
+        BLACK,
+    ];
+    for (k, (label, r)) in reports.iter().enumerate() {
+        let colour = colours[k % colours.len()];
+        let measured = closed_of(r, &|d| d.max_impulse_ns as f64);
+        let text = if reports.len() == 1 {
+            "largest impulse survived".to_owned()
+        } else {
+            format!("largest survived: {label}")
+        };
+        chart
+            .draw_series(LineSeries::new(measured.clone(), colour.stroke_width(3)))?
+            .label(text)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+            });
+        chart.draw_series(measured.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+    }
     chart.draw_series(std::iter::once(Text::new(
         "facing up (0°), seen from above: the character's left is left",
         (-lim * 0.95, -lim * 1.0),

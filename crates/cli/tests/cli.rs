@@ -116,6 +116,67 @@ fn pushtest_reports_json_and_writes_plots() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Several controller combinations run side by side: the JSON is a list of `{controllers,
+/// report}`, the table has a column per combination, the plot draws them all. Two spellings
+/// of the same set (the ragdoll is always added first) give the same figures.
+#[test]
+fn pushtest_compares_controller_combinations() {
+    let dir = std::env::temp_dir().join(format!("marionette-combos-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let plot = dir.join("combos.svg");
+    let args = [
+        "pushtest",
+        "--combination",
+        "balance",
+        "--combination",
+        "ragdoll,balance",
+        "--directions",
+        "1",
+        "--scan-past",
+        "4",
+    ];
+    let mut with_json = args.to_vec();
+    with_json.extend(["--json", "--plot", plot.to_str().unwrap()]);
+    let out = marionette(&with_json);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = v.as_array().unwrap();
+    assert_eq!(list.len(), 2);
+    let best = |k: usize| {
+        list[k]["report"]["directions"][0]["max_impulse_ns"]
+            .as_f64()
+            .unwrap()
+    };
+    assert_eq!(list[0]["controllers"], "balance");
+    assert!(best(0) > 10.0);
+    assert_eq!(best(0), best(1));
+    let first_failure = list[0]["report"]["directions"][0]["first_failure_ns"].as_f64();
+    assert!(first_failure.unwrap() > best(0));
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert_eq!(svg.matches("largest survived: balance").count(), 2);
+
+    let out = marionette(&args);
+    let table = String::from_utf8_lossy(&out.stdout);
+    let row = table
+        .lines()
+        .find(|l| l.trim_start().starts_with("0 deg"))
+        .unwrap();
+    assert_eq!(
+        row.matches("N s").count(),
+        3,
+        "bound and two combinations: {row}"
+    );
+
+    let out = marionette(&["pushtest", "--combination", "balance,dance"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller 'dance'"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// `crowdplot` reads criterion's estimates (written here by hand, in criterion's layout) into
 /// a table with the per-character cost and the one-thread ratio, writes the plot, and says
 /// what to run when there are none.

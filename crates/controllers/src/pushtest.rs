@@ -10,7 +10,11 @@
 //!   the standing controller (`balance`) from 3 s after the push on, and no 1 s window holds
 //!   more than 2 switches;
 //! - **search**: up by 2 N s until the first failure, then bisection between the last success
-//!   and it down to 0.5 N s.
+//!   and it down to 0.5 N s. A controller set whose survival is not monotonic in the impulse
+//!   (a stepping controller takes a big push with a step, while a middling one, which the
+//!   ankles give up on late, falls) is searched with [`PushTestOptions::scan_past_ns`]: the
+//!   upward scan stops only after failing over that many N s in a row, and the bisection
+//!   then starts from the largest impulse survived on the way.
 //!
 //! Each direction also reports `delta_v = J / m` and the capture-point bound `m omega d`,
 //! `d` the distance from the COM projection to the support polygon's edge in that direction.
@@ -53,6 +57,9 @@ pub struct PushTestOptions {
     pub resolution_ns: f32,
     /// The search stops here; a direction that survives it reports it with `capped`.
     pub max_impulse_ns: f32,
+    /// How far (N s) the upward scan goes on failing before it stops (0: at the first
+    /// failure); a success on the way resets it.
+    pub scan_past_ns: f32,
 }
 
 impl Default for PushTestOptions {
@@ -71,6 +78,7 @@ impl Default for PushTestOptions {
             step_ns: 2.0,
             resolution_ns: 0.5,
             max_impulse_ns: 200.0,
+            scan_past_ns: 0.0,
         }
     }
 }
@@ -109,6 +117,9 @@ pub struct DirectionResult {
     pub edge_distance_m: f32,
     /// True when the search reached `max_impulse_ns` without a failure.
     pub capped: bool,
+    /// The smallest impulse that failed (N s); below `max_impulse_ns` when survival is not
+    /// monotonic (see [`PushTestOptions::scan_past_ns`]).
+    pub first_failure_ns: Option<f32>,
     /// Every trial, in the order run.
     pub trials: Vec<Trial>,
 }
@@ -126,6 +137,47 @@ pub struct PushTestReport {
     pub options: PushTestOptions,
     /// Per direction.
     pub directions: Vec<DirectionResult>,
+}
+
+/// The search of one direction (see the module documentation): `survives(j)` runs a trial
+/// of impulse `j`. Returns the largest impulse survived and whether the search was capped
+/// (no failure above it).
+fn search(
+    options: &PushTestOptions,
+    mut survives: impl FnMut(f32) -> Result<bool, ControllerError>,
+) -> Result<(f32, bool), ControllerError> {
+    // Up in steps until it has failed over `scan_past_ns` in a row (0: the first failure).
+    let mut last_ok = 0.0f32;
+    // The first failure above the largest success so far.
+    let mut fail_above: Option<f32> = None;
+    let mut j = options.step_ns;
+    while j <= options.max_impulse_ns + 1e-3 {
+        if let Some(f) = fail_above
+            && j > f + options.scan_past_ns + 1e-3
+        {
+            break;
+        }
+        if survives(j)? {
+            last_ok = j;
+            fail_above = None;
+        } else {
+            fail_above.get_or_insert(j);
+        }
+        j += options.step_ns;
+    }
+    // Then bisect between the largest success and the failure above it.
+    let capped = fail_above.is_none();
+    if let Some(mut fail) = fail_above {
+        while fail - last_ok > options.resolution_ns + 1e-4 {
+            let mid = 0.5 * (last_ok + fail);
+            if survives(mid)? {
+                last_ok = mid;
+            } else {
+                fail = mid;
+            }
+        }
+    }
+    Ok((last_ok, capped))
 }
 
 /// Progress of a running push test, for a progress bar.
@@ -153,6 +205,7 @@ fn check(options: &PushTestOptions) -> Result<(), ControllerError> {
         || !pos(options.max_impulse_ns)
         || !(options.settle_s.is_finite() && options.settle_s >= 0.0)
         || !(options.recover_s.is_finite() && options.recover_s >= 0.0)
+        || !(options.scan_past_ns.is_finite() && options.scan_past_ns >= 0.0)
     {
         return Err(ControllerError::config(format!(
             "push test options out of range: {options:?}"
@@ -340,31 +393,7 @@ pub fn run_push_test(
             });
             Ok(ok)
         };
-        // Up in steps until the first failure.
-        let mut last_ok = 0.0f32;
-        let mut first_fail = None;
-        let mut j = options.step_ns;
-        while j <= options.max_impulse_ns + 1e-3 {
-            if run(j, &mut trials)? {
-                last_ok = j;
-                j += options.step_ns;
-            } else {
-                first_fail = Some(j);
-                break;
-            }
-        }
-        // Then bisect.
-        let capped = first_fail.is_none();
-        if let Some(mut fail) = first_fail {
-            while fail - last_ok > options.resolution_ns + 1e-4 {
-                let mid = 0.5 * (last_ok + fail);
-                if run(mid, &mut trials)? {
-                    last_ok = mid;
-                } else {
-                    fail = mid;
-                }
-            }
-        }
+        let (last_ok, capped) = search(options, |j| run(j, &mut trials))?;
         let bound = mass * omega * edge;
         directions.push(DirectionResult {
             direction_deg: deg,
@@ -374,6 +403,11 @@ pub fn run_push_test(
             fraction_of_bound: if bound > 0.0 { last_ok / bound } else { 0.0 },
             edge_distance_m: edge,
             capped,
+            first_failure_ns: trials
+                .iter()
+                .filter(|t| !t.survived)
+                .map(|t| t.impulse_ns)
+                .reduce(f32::min),
             trials,
         });
     }
@@ -384,4 +418,59 @@ pub fn run_push_test(
         options: options.clone(),
         directions,
     })
+}
+
+#[cfg(test)]
+mod search_tests {
+    use super::*;
+
+    fn find(options: &PushTestOptions, survives: impl Fn(f32) -> bool) -> (f32, bool, usize) {
+        let mut trials = 0;
+        let (j, capped) = search(options, |j| {
+            trials += 1;
+            Ok(survives(j))
+        })
+        .unwrap();
+        (j, capped, trials)
+    }
+
+    /// A threshold is found to the resolution, from below, with or without a scan past it.
+    #[test]
+    fn monotonic_survival_is_bisected_to_the_resolution() {
+        let options = PushTestOptions::default();
+        for scan in [0.0, 10.0] {
+            let o = PushTestOptions {
+                scan_past_ns: scan,
+                ..options.clone()
+            };
+            let (j, capped, _) = find(&o, |j| j <= 27.3);
+            assert!(!capped);
+            assert!(j <= 27.3 && 27.3 - j <= o.resolution_ns, "{j}");
+        }
+        let (j, capped, _) = find(&options, |_| true);
+        assert!(capped && (j - options.max_impulse_ns).abs() < 1e-3);
+    }
+
+    /// Survival with a gap (falls between 28 and 32 N s, survives to 44): the plain search
+    /// stops at the gap, a scan past it finds the larger range and bisects its top.
+    #[test]
+    fn a_scan_past_the_first_failure_finds_survival_beyond_a_gap() {
+        let gap = |j: f32| j < 28.0 || (32.0..=44.2).contains(&j);
+        let (j, _, plain) = find(&PushTestOptions::default(), gap);
+        assert!((27.5..28.0).contains(&j), "{j}");
+        let o = PushTestOptions {
+            scan_past_ns: 8.0,
+            ..PushTestOptions::default()
+        };
+        let (j, capped, scanned) = find(&o, gap);
+        assert!(!capped);
+        assert!((43.7..=44.2).contains(&j), "{j}");
+        assert!(scanned > plain);
+        // A scan too short to cross the gap reports the plain result.
+        let o = PushTestOptions {
+            scan_past_ns: 2.0,
+            ..PushTestOptions::default()
+        };
+        assert_eq!(find(&o, gap).0, find(&PushTestOptions::default(), gap).0);
+    }
 }
