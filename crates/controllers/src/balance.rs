@@ -226,12 +226,7 @@ impl Controller for BalanceController {
             } else {
                 sub.clone()
             };
-            let m: f32 = load_parts.iter().map(|&k| character.part_masses[k]).sum();
-            let com = load_parts
-                .iter()
-                .map(|&k| state.body_coms[k] * character.part_masses[k])
-                .sum::<Vec3>()
-                / m.max(1e-6);
+            let (m, com) = state.mass_and_com(&character, &load_parts);
             let l = (com - pivot).length().max(0.02);
             let is_ankle = character.feet.contains(&pb);
             let name = character.part_names[pb].clone();

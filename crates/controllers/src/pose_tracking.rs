@@ -431,13 +431,7 @@ impl Controller for PoseTrackingController {
                 .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
             // The mass the joint moves (its child side) and its lever arm.
             let pivot = state.body_poses[pa].transform_point(joint.local_frame_a.position);
-            let sub = &character.child_subtree[j];
-            let m: f32 = sub.iter().map(|&k| character.part_masses[k]).sum();
-            let com = sub
-                .iter()
-                .map(|&k| state.body_coms[k] * character.part_masses[k])
-                .sum::<Vec3>()
-                / m.max(1e-6);
+            let (m, com) = state.mass_and_com(&character, &character.child_subtree[j]);
             let l = (com - pivot).length().max(0.02);
             let strength = p.strength_of(name);
             let k = strength * (p.stiffness_scale * m * g * l).max(p.min_stiffness);

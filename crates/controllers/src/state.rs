@@ -324,6 +324,17 @@ pub struct CharacterState {
 }
 
 impl CharacterState {
+    /// Total mass (kg) and world centre of mass of the parts `parts` (their body COMs this
+    /// frame); the COM is the origin for a massless set.
+    pub fn mass_and_com(&self, character: &Character, parts: &[usize]) -> (f32, Vec3) {
+        let m: f32 = parts.iter().map(|&k| character.part_masses[k]).sum();
+        let weighted: Vec3 = parts
+            .iter()
+            .map(|&k| self.body_coms[k] * character.part_masses[k])
+            .sum();
+        (m, weighted / m.max(1e-6))
+    }
+
     /// The joint state vector: every joint's three angles, then every joint's three rates.
     pub fn state_vector(&self) -> Vec<f32> {
         let mut v = Vec::with_capacity(self.joints.len() * 6);
