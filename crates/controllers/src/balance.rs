@@ -204,8 +204,8 @@ impl Controller for BalanceController {
 
     fn activate(&mut self, ctx: &mut ControlContext) -> Result<(), ControllerError> {
         let p = self.params.clone();
-        let character = ctx.character().clone();
-        let state = ctx.state().clone();
+        let character = ctx.character();
+        let state = ctx.state();
         let g = ctx.physics().settings.gravity.length();
         self.ankles.clear();
         self.beyond_since = None;
@@ -226,7 +226,7 @@ impl Controller for BalanceController {
             } else {
                 sub.clone()
             };
-            let (m, com) = state.mass_and_com(&character, &load_parts);
+            let (m, com) = state.mass_and_com(character, &load_parts);
             let l = (com - pivot).length().max(0.02);
             let is_ankle = character.feet.contains(&pb);
             let name = character.part_names[pb].clone();
@@ -252,8 +252,8 @@ impl Controller for BalanceController {
 
     fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
         let p = self.params.clone();
-        let s = ctx.state().clone();
-        let character = ctx.character().clone();
+        let s = ctx.state();
+        let character = ctx.character();
         let g = ctx.physics().settings.gravity.length();
         // Failure bookkeeping: how long the capture point has been beyond the fail margin.
         if s.capture_point_to_support_edge < -p.fail_capture_margin {

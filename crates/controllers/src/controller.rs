@@ -162,22 +162,22 @@ impl<'w> ControlContext<'w> {
     }
 
     /// The physics context: settings, contacts, joint impulses.
-    pub fn physics(&self) -> &PhysicsContext {
+    pub fn physics(&self) -> &'w PhysicsContext {
         self.physics
     }
 
     /// The character controlled.
-    pub fn character(&self) -> &Character {
+    pub fn character(&self) -> &'w Character {
         self.character
     }
 
     /// The character's state this frame.
-    pub fn state(&self) -> &CharacterState {
+    pub fn state(&self) -> &'w CharacterState {
         self.state
     }
 
     /// The current goal.
-    pub fn goal(&self) -> &Goal {
+    pub fn goal(&self) -> &'w Goal {
         self.goal
     }
 

@@ -402,7 +402,7 @@ impl Controller for PoseTrackingController {
     }
 
     fn activate(&mut self, ctx: &mut ControlContext) -> Result<(), ControllerError> {
-        let character = ctx.character().clone();
+        let character = ctx.character();
         if self.clip.parts() != character.bodies.len() {
             return Err(ControllerError::config(format!(
                 "clip '{}' has {} parts, the character {}",
@@ -414,7 +414,7 @@ impl Controller for PoseTrackingController {
         if self.params.balance_legs {
             self.balance.activate(ctx)?;
         }
-        let state = ctx.state().clone();
+        let state = ctx.state();
         let g = ctx.physics().settings.gravity.length();
         let p = self.params.clone();
         self.tracked.clear();
@@ -431,7 +431,7 @@ impl Controller for PoseTrackingController {
                 .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
             // The mass the joint moves (its child side) and its lever arm.
             let pivot = state.body_poses[pa].transform_point(joint.local_frame_a.position);
-            let (m, com) = state.mass_and_com(&character, &character.child_subtree[j]);
+            let (m, com) = state.mass_and_com(character, &character.child_subtree[j]);
             let l = (com - pivot).length().max(0.02);
             let strength = p.strength_of(name);
             let k = strength * (p.stiffness_scale * m * g * l).max(p.min_stiffness);
