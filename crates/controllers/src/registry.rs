@@ -14,6 +14,7 @@ use crate::balance::{BalanceController, BalanceParams};
 use crate::controller::Controller;
 use crate::error::ControllerError;
 use crate::pose_tracking::{PoseTrackingController, PoseTrackingParams};
+use crate::protective::{ProtectiveFallController, ProtectiveFallParams};
 use crate::ragdoll::RagdollController;
 
 /// Builds a controller from its parameters (a TOML table, empty for the defaults).
@@ -49,7 +50,10 @@ enum Entry {
 ///
 /// let mut registry = ControllerRegistry::with_builtins();
 /// registry.register("limp", |_params| Ok(Box::new(RagdollController)));
-/// assert_eq!(registry.names(), ["balance", "limp", "pose_tracking", "ragdoll"]);
+/// assert_eq!(
+///     registry.names(),
+///     ["balance", "limp", "pose_tracking", "protective_fall", "ragdoll"]
+/// );
 /// let balance = registry.create("balance", &toml::Table::new()).unwrap();
 /// assert_eq!(balance.name(), "balance");
 /// assert!(registry.create("dance", &toml::Table::new()).is_err());
@@ -65,7 +69,7 @@ impl ControllerRegistry {
         Self::default()
     }
 
-    /// The built-in controllers: `ragdoll`, `balance` and `pose_tracking` (model-aware).
+    /// The built-in controllers: `ragdoll`, `balance`, `protective_fall` and `pose_tracking` (model-aware).
     pub fn with_builtins() -> Self {
         let mut r = Self::new();
         r.register("ragdoll", |params| {
@@ -82,6 +86,13 @@ impl ControllerRegistry {
                 .try_into()
                 .map_err(|e| ControllerError::config(format!("balance parameters: {e}")))?;
             Ok(Box::new(BalanceController::new(p)))
+        });
+        r.register("protective_fall", |params| {
+            let p: ProtectiveFallParams = params
+                .clone()
+                .try_into()
+                .map_err(|e| ControllerError::config(format!("protective_fall parameters: {e}")))?;
+            Ok(Box::new(ProtectiveFallController::new(p)?))
         });
         r.register_with_model("pose_tracking", |params, m| {
             let p: PoseTrackingParams = params

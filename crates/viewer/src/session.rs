@@ -60,7 +60,10 @@ impl Source {
                 if m != "humanoid" && !Path::new(m).is_file() {
                     return Err(ViewerError::Usage(format!("no such model file: {m}")));
                 }
-                Ok(SceneFile::single(m, &["ragdoll", "balance"]))
+                Ok(SceneFile::single(
+                    m,
+                    &["ragdoll", "balance", "protective_fall"],
+                ))
             }
             Source::Scene(p) => Ok(SceneFile::load(p)?),
         }

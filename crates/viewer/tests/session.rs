@@ -314,10 +314,14 @@ fn panels_run_headless_and_leave_room_for_the_scene() {
     assert!(w > 700.0 && w < 1100.0, "scene width {w}");
     assert_eq!(h, 720.0);
     let names: Vec<&str> = view.bids.iter().map(|b| b.controller.as_str()).collect();
-    assert_eq!(names, ["ragdoll", "balance", "pose_tracking"]);
+    assert_eq!(
+        names,
+        ["ragdoll", "balance", "protective_fall", "pose_tracking"]
+    );
     // Balance is active and bids 1 with weight 1; the ragdoll bids its constant 0.1; the
     // tracker bids nothing for the goal Stand.
     assert_eq!(view.bids[2].effective, 0.0);
+    assert_eq!(view.bids[3].effective, 0.0);
     assert!((view.bids[1].effective - 1.0).abs() < 1e-6);
     assert!((view.bids[0].effective - 0.1).abs() < 1e-6);
     assert!(view.bid_history.len() >= 5);
@@ -325,9 +329,10 @@ fn panels_run_headless_and_leave_room_for_the_scene() {
 
 /// A model with a clip gets a pose tracker: choosing the goal "follow" in the supervisor
 /// panel hands the body to it (the upper body follows the clip while the legs balance), and
-/// a push from the push buttons beyond what it rides out hands the body to the ragdoll.
+/// a push from the push buttons beyond what it rides out hands the body to the protective
+/// fall.
 #[test]
-fn follow_goal_hands_the_body_to_the_pose_tracker_and_a_push_ends_it() {
+fn follow_goal_hands_the_body_to_the_pose_tracker_and_a_push_ends_it_in_a_protected_fall() {
     use marionette_controllers::Goal;
     let mut session = humanoid();
     session.run_frames(30);
@@ -352,10 +357,13 @@ fn follow_goal_hands_the_body_to_the_pose_tracker_and_a_push_ends_it() {
     session.push.direction_deg = 90.0;
     session.push_button(0).unwrap();
     session.run_frames(120);
+    // The tracker gives up and the fall is caught by the protective-fall controller.
     let sup = session.sim.supervisor(0).unwrap();
-    let last = sup.timeline().switches.last().unwrap();
-    assert_eq!(
-        (last.previous.as_str(), last.winner.as_str()),
-        ("pose_tracking", "ragdoll")
-    );
+    let away = sup
+        .timeline()
+        .switches
+        .iter()
+        .find(|r| r.previous == "pose_tracking")
+        .expect("the tracker hands over");
+    assert_eq!(away.winner, "protective_fall");
 }

@@ -1,0 +1,295 @@
+//! The protective-fall controller: when nothing can recover the stance, the arms reach
+//! towards the fall and the head is held off the ground, so the hands, not the chest or the
+//! face, meet the ground first.
+//!
+//! - **Bid**: the character is falling — the capture point more than `trigger_excursion`
+//!   outside the support polygon, or no foot on the ground, or the pelvis tilted past
+//!   `trigger_tilt_deg` — and the centre of mass still above `min_com_height`: 0.6 (above the
+//!   ragdoll's 0.1, below a standing controller's confident bid).
+//! - **Arms**: each upper arm is turned, by an explicit PD torque across the shoulder in the
+//!   world frame (about the arm's own inertia, with gravity compensation; an implicit drive
+//!   would see only the upper arm's inertia and be capped by the solver far below what
+//!   swings a whole arm), to point along the fall direction `reach_down_deg` below the
+//!   horizontal; the elbows are held slightly bent (`elbow_flex_deg`) so the arms give on
+//!   impact instead of locking.
+//! - **Head**: the neck and head joints are held at their posture at activation (a frequency
+//!   drive of `head_hertz`), which keeps the head from whipping into the ground.
+//! - **Succeeds** once the body lies on the ground (a body other than a foot touching it and
+//!   the COM slower than `rest_speed`) or after `max_time_s`; it never fails (there is
+//!   nothing to hand over to but the ragdoll).
+
+use glam::{Quat, Vec2, Vec3};
+use marionette_physics::{Joint, OrientationDrive, Pose, Spring};
+use serde::{Deserialize, Serialize};
+
+use crate::balance::human_torque_cap;
+use crate::controller::{ControlContext, Controller, Goal, Status};
+use crate::error::ControllerError;
+
+/// The protective-fall controller's parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProtectiveFallParams {
+    /// A capture point this far outside the support polygon is a fall (m).
+    pub trigger_excursion: f32,
+    /// A pelvis tilted this far is a fall (degrees).
+    pub trigger_tilt_deg: f32,
+    /// Below this COM height the fall is over: it does not bid (m).
+    pub min_com_height: f32,
+    /// The arms point along the fall direction this far below the horizontal (degrees).
+    pub reach_down_deg: f32,
+    /// Natural frequency of the arms' swing (Hz).
+    pub arm_hertz: f32,
+    /// Elbow flexion held during the fall (degrees).
+    pub elbow_flex_deg: f32,
+    /// Natural frequency of the neck and head hold (Hz).
+    pub head_hertz: f32,
+    /// COM speed below which the body is at rest on the ground (m/s).
+    pub rest_speed: f32,
+    /// Longest it holds the body (s).
+    pub max_time_s: f32,
+}
+
+impl Default for ProtectiveFallParams {
+    fn default() -> Self {
+        ProtectiveFallParams {
+            trigger_excursion: 0.1,
+            trigger_tilt_deg: 20.0,
+            min_com_height: 0.5,
+            reach_down_deg: 45.0,
+            arm_hertz: 4.0,
+            elbow_flex_deg: 20.0,
+            head_hertz: 3.0,
+            rest_speed: 0.1,
+            max_time_s: 3.0,
+        }
+    }
+}
+
+impl ProtectiveFallParams {
+    fn validate(&self) -> Result<(), ControllerError> {
+        let fields = [
+            ("trigger_excursion", self.trigger_excursion),
+            ("trigger_tilt_deg", self.trigger_tilt_deg),
+            ("min_com_height", self.min_com_height),
+            ("reach_down_deg", self.reach_down_deg),
+            ("arm_hertz", self.arm_hertz),
+            ("elbow_flex_deg", self.elbow_flex_deg),
+            ("head_hertz", self.head_hertz),
+            ("rest_speed", self.rest_speed),
+            ("max_time_s", self.max_time_s),
+        ];
+        for (name, v) in fields {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ControllerError::config(format!(
+                    "protective fall: {name} = {v} must be finite and >= 0"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One arm: the shoulder joint (clavicle to upper arm) and the elbow (upper arm to forearm).
+#[derive(Clone, Copy, Debug)]
+struct Arm {
+    shoulder: usize,
+    elbow: Option<usize>,
+}
+
+/// Reaches with the arms into a fall; see the module documentation.
+///
+/// ```
+/// use marionette_controllers::{Controller, ProtectiveFallController, ProtectiveFallParams};
+///
+/// let fall = ProtectiveFallController::new(ProtectiveFallParams::default()).unwrap();
+/// assert_eq!(fall.name(), "protective_fall");
+/// let bad = ProtectiveFallParams { arm_hertz: f32::NAN, ..Default::default() };
+/// assert!(ProtectiveFallController::new(bad).is_err());
+/// ```
+#[derive(Clone, Debug)]
+pub struct ProtectiveFallController {
+    params: ProtectiveFallParams,
+    arms: Vec<Arm>,
+    /// Neck and head joints with their posture at activation.
+    head: Vec<(usize, Quat)>,
+    start: f32,
+    /// The horizontal direction of the fall (world XZ, unit), fixed at activation.
+    pub direction: Option<Vec2>,
+}
+
+/// World position of a joint's anchor on its parent body.
+fn anchor(world: &hecs::World, joint: hecs::Entity) -> Option<Vec3> {
+    let j = world.get::<&Joint>(joint).ok()?;
+    let pa = *world.get::<&Pose>(j.body_a).ok()?;
+    Some(pa.transform_point(j.local_frame_a.position))
+}
+
+impl ProtectiveFallController {
+    /// A protective-fall controller with `params`. Errors: a parameter that is not finite
+    /// or negative.
+    pub fn new(params: ProtectiveFallParams) -> Result<Self, ControllerError> {
+        params.validate()?;
+        Ok(ProtectiveFallController {
+            params,
+            arms: Vec::new(),
+            head: Vec::new(),
+            start: 0.0,
+            direction: None,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &ProtectiveFallParams {
+        &self.params
+    }
+
+    /// The direction the body falls in (world XZ), when it falls.
+    fn falling(&self, ctx: &ControlContext) -> Option<Vec2> {
+        let s = ctx.state();
+        let p = &self.params;
+        if s.com_height < p.min_com_height {
+            return None;
+        }
+        let velocity = Vec2::new(s.com_velocity.x, s.com_velocity.z);
+        let excursion = -s.capture_point_to_support_edge;
+        let airborne = s.feet_on_ground.iter().all(|&f| !f);
+        let tilted = s.trunk_tilt > p.trigger_tilt_deg.to_radians();
+        if !(excursion > p.trigger_excursion || airborne || tilted) {
+            return None;
+        }
+        // Where the body is going: the capture point's side of the polygon, or the COM's
+        // velocity when there is no polygon.
+        let towards = match s.support.centre() {
+            Some(c) => s.capture_point - c,
+            None => velocity,
+        };
+        (towards.length_squared() > 1e-8).then(|| towards.normalize())
+    }
+}
+
+impl Controller for ProtectiveFallController {
+    fn name(&self) -> &str {
+        "protective_fall"
+    }
+
+    fn bid(&self, ctx: &ControlContext, _goal: &Goal) -> f32 {
+        if self.falling(ctx).is_some() {
+            0.6
+        } else {
+            0.0
+        }
+    }
+
+    fn status(&self, ctx: &ControlContext) -> Status {
+        let s = ctx.state();
+        let lying =
+            !s.non_foot_contacts.is_empty() && s.com_velocity.length() < self.params.rest_speed;
+        if lying || s.time - self.start >= self.params.max_time_s {
+            Status::Succeeded
+        } else {
+            Status::Running
+        }
+    }
+
+    fn activate(&mut self, ctx: &mut ControlContext) -> Result<(), ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        self.direction = self.falling(ctx).or_else(|| {
+            let f = c.facing();
+            Some(Vec2::new(f.x, f.z))
+        });
+        self.arms.clear();
+        self.head.clear();
+        for j in 0..c.joints.len() {
+            let child = &c.part_names[c.joint_parts[j].1];
+            if child.starts_with("upper_arm") {
+                let elbow = (0..c.joints.len()).find(|&k| {
+                    c.joint_parts[k].0 == c.joint_parts[j].1
+                        && c.part_names[c.joint_parts[k].1].starts_with("forearm")
+                });
+                self.arms.push(Arm { shoulder: j, elbow });
+            } else if child == "neck" || child == "head" {
+                let relative = s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative);
+                self.head.push((j, relative));
+            }
+        }
+        self.start = s.time;
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+        let Some(dir) = self.direction else {
+            return Ok(());
+        };
+        let c = ctx.character();
+        let s = ctx.state();
+        let p = self.params.clone();
+        let gravity = ctx.physics().settings.gravity;
+        let down = p.reach_down_deg.to_radians();
+        let reach = (Vec3::new(dir.x, 0.0, dir.y) * down.cos() - Vec3::Y * down.sin()).normalize();
+        let w = std::f32::consts::TAU * p.arm_hertz;
+        for arm in self.arms.clone() {
+            let (parent, upper) = c.joint_parts[arm.shoulder];
+            let Some(elbow_joint) = arm.elbow else {
+                continue;
+            };
+            let shoulder = anchor(ctx.world(), c.joints[arm.shoulder])
+                .ok_or_else(|| ControllerError::MissingEntity("shoulder".into()))?;
+            let elbow = anchor(ctx.world(), c.joints[elbow_joint])
+                .ok_or_else(|| ControllerError::MissingEntity("elbow".into()))?;
+            // Turn the upper arm so that its bone points along `reach`.
+            let bone = (elbow - shoulder).normalize_or_zero();
+            let turn = Quat::from_rotation_arc(bone, reach);
+            let error = turn.to_scaled_axis();
+            let sub = &c.child_subtree[arm.shoulder];
+            let (m, com) = s.mass_and_com(c, sub);
+            let inertia = m * (com - shoulder).length_squared().max(0.02 * 0.02);
+            let rate = s.body_velocities[upper].angular - s.body_velocities[parent].angular;
+            let hold = -(com - shoulder).cross(gravity * m);
+            let torque = inertia * (w * w * error - 2.0 * w * rate) + hold;
+            let cap = human_torque_cap(&c.part_names[upper]);
+            ctx.add_joint_torque(arm.shoulder, torque.clamp_length_max(cap))?;
+            // The elbow slightly bent: flexion is the joint frame's negative swing Y (the rig's
+            // convention for a hinge about the frame's Y), straight at the bind pose.
+            let flex = Quat::from_rotation_y(-p.elbow_flex_deg.to_radians());
+            let drive = OrientationDrive {
+                target: flex,
+                target_angular_velocity: Vec3::ZERO,
+                spring: Spring::Frequency {
+                    hertz: p.arm_hertz,
+                    damping_ratio: 1.0,
+                },
+                max_torque: human_torque_cap(&c.part_names[c.joint_parts[elbow_joint].1]),
+            };
+            ctx.set_orientation_drive(elbow_joint, Some(drive))?;
+        }
+        for (j, relative) in self.head.clone() {
+            let drive = OrientationDrive {
+                target: relative,
+                target_angular_velocity: Vec3::ZERO,
+                spring: Spring::Frequency {
+                    hertz: p.head_hertz,
+                    damping_ratio: 1.0,
+                },
+                max_torque: human_torque_cap(&c.part_names[c.joint_parts[j].1]),
+            };
+            ctx.set_orientation_drive(j, Some(drive))?;
+        }
+        Ok(())
+    }
+
+    fn deactivate(&mut self, ctx: &mut ControlContext) {
+        for j in 0..ctx.character().joints.len() {
+            // Errors here mean the joint is gone; there is nothing left to remove then.
+            let _ = ctx.reset_drives(j);
+        }
+        self.arms.clear();
+        self.head.clear();
+        self.direction = None;
+    }
+
+    fn clone_box(&self) -> Option<Box<dyn Controller>> {
+        Some(Box::new(self.clone()))
+    }
+}
