@@ -17,6 +17,7 @@ mod plot;
 mod pushtest;
 mod rig;
 mod simulate;
+mod soak;
 
 use std::process::ExitCode;
 
@@ -26,7 +27,7 @@ use clap::{Parser, Subcommand};
 #[command(
     name = "marionette",
     version,
-    about = "Marionette, headless: rig reports, supervised simulation, push tests"
+    about = "Marionette, headless: rig reports, supervised simulation, push tests, soaks"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -43,6 +44,9 @@ enum Command {
     Pushtest(pushtest::PushtestArgs),
     /// The crowd benches' medians (from criterion's output) as a table and a plot.
     Crowdplot(crowd::CrowdplotArgs),
+    /// A long run of characters pushed at random, falling and stood up again: checks the
+    /// world stays finite and no body escapes; reports memory.
+    Soak(soak::SoakArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +56,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(args),
         Command::Pushtest(args) => pushtest::run(args),
         Command::Crowdplot(args) => crowd::run(args),
+        Command::Soak(args) => soak::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

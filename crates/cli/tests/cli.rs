@@ -177,6 +177,24 @@ fn pushtest_compares_controller_combinations() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `soak` runs, reports as JSON with the resident memory, and refuses bad options.
+#[test]
+fn soak_reports_json() {
+    let out = marionette(&["soak", "--minutes", "0.25", "--characters", "2", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["report"]["frames"], 900);
+    assert!(v["report"]["pushes"].as_u64().unwrap() >= 3);
+    assert!(v["rss_kb_at_end"].as_u64().unwrap() > 0);
+    let out = marionette(&["soak", "--characters", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("soak options out of range"));
+}
+
 /// `crowdplot` reads criterion's estimates (written here by hand, in criterion's layout) into
 /// a table with the per-character cost and the one-thread ratio, writes the plot, and says
 /// what to run when there are none.

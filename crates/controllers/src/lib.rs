@@ -26,6 +26,7 @@ pub mod ragdoll;
 pub mod registry;
 pub mod scene;
 pub mod sim;
+pub mod soak;
 pub mod state;
 pub mod supervisor;
 
