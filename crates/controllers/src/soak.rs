@@ -5,8 +5,8 @@
 //!
 //! Every few seconds (uniformly `push_every_s` to 5/3 of it) one character, chosen by a seeded
 //! sequence, is pushed at the pelvis for 0.2 s in a random direction with a random impulse;
-//! a character that has lain still on the ragdoll for a second is placed standing where it
-//! lies (its bind pose on the floor: there is no get-up controller yet).
+//! a character that has lain still on the ragdoll for a second is placed standing at its spawn
+//! point (its bind pose on the floor: there is no get-up controller yet).
 
 use glam::Vec2;
 use serde::Serialize;
@@ -199,6 +199,20 @@ pub fn run_soak(
                         (&clip, 0.0),
                         0.0,
                     )?;
+                    // Back to its spawn point: fall after fall would otherwise walk it off
+                    // by a random walk of a metre or two per fall.
+                    let root = sim
+                        .world
+                        .get::<&marionette_physics::Pose>(c.bodies[0])
+                        .map(|p| Vec2::new(p.position.x, p.position.z))
+                        .map_err(|_| ControllerError::MissingEntity(c.part_names[0].clone()))?;
+                    let shift = spawn[i] - root;
+                    for &e in &c.bodies {
+                        if let Ok(mut p) = sim.world.get::<&mut marionette_physics::Pose>(e) {
+                            p.position += glam::Vec3::new(shift.x, 0.0, shift.y);
+                        }
+                    }
+                    sim.physics.detect_contacts(&mut sim.world)?;
                     lying_since[i] = None;
                     stood_at[i] = Some(sim.time);
                     report.stand_ups += 1;
