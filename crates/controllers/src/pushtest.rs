@@ -224,7 +224,7 @@ fn trial(
 ) -> Result<Trial, ControllerError> {
     sim.restore(snapshot)?;
     let t0 = sim.time;
-    let switches_before = sim.supervisor(0)?.timeline().switches.len();
+    let switches_before = sim.supervisor(0)?.timeline().switch_count();
     if impulse_ns > 0.0 {
         sim.add_push(
             0,
@@ -279,7 +279,7 @@ fn trial(
     }
     let sup = sim.supervisor(0)?;
     let timeline = sup.timeline();
-    let switches = timeline.switches.len() - switches_before;
+    let switches = timeline.switch_count() - switches_before;
     if failure.is_none() {
         let speed = sup.state().com_velocity.length();
         if speed >= options.final_speed_mps {
@@ -287,8 +287,8 @@ fn trial(
         }
     }
     if failure.is_none() {
-        let window: Vec<f32> = timeline.switches[switches_before..]
-            .iter()
+        let window: Vec<f32> = timeline
+            .switches_since(switches_before)
             .map(|r| r.time)
             .collect();
         let most = max_in_window(&window, 1.0);

@@ -482,8 +482,8 @@ impl Simulation {
                 .map_err(|_| {
                     ControllerError::MissingEntity(format!("supervisor of character {c}"))
                 })?;
-            let switches = &sup.timeline().switches;
-            for r in switches.iter().skip(self.switches_seen[c]) {
+            let timeline = sup.timeline();
+            for r in timeline.switches_since(self.switches_seen[c]) {
                 self.events.push(SimEvent::Switched {
                     character: c,
                     time: r.time,
@@ -492,7 +492,7 @@ impl Simulation {
                     reason: r.reason.clone(),
                 });
             }
-            let n = switches.len();
+            let n = timeline.switch_count();
             drop(sup);
             self.switches_seen[c] = n;
         }
@@ -617,7 +617,7 @@ impl Simulation {
         self.switches_seen = snapshot
             .supervisors
             .iter()
-            .map(|s| s.timeline().switches.len())
+            .map(|s| s.timeline().switch_count())
             .collect();
         Ok(())
     }

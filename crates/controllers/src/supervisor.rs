@@ -97,8 +97,11 @@ pub struct SupervisorConfig {
     /// Failures older than this no longer lengthen the cooldown (s).
     pub failure_window: f32,
     /// Most rounds kept in the timeline; older ones are dropped (counted in
-    /// [`Timeline::dropped`]). Rounds that switched are always kept.
+    /// [`Timeline::dropped`]).
     pub max_rounds: usize,
+    /// Most switches kept in [`Timeline::switches`]; older ones are dropped (counted in
+    /// [`Timeline::switches_dropped`]).
+    pub max_switches: usize,
     /// Hand-over blend (s): after a switch the old controller's drives and last torques,
     /// held by the supervisor, fade linearly to nothing over this time, so the body does not
     /// go from held to limp in one frame; 0 switches hard.
@@ -112,6 +115,7 @@ impl Default for SupervisorConfig {
             max_cooldown: 30.0,
             failure_window: 30.0,
             max_rounds: 10_000,
+            max_switches: 10_000,
             blend_s: 0.2,
         }
     }
@@ -124,13 +128,31 @@ pub struct Timeline {
     pub rounds: VecDeque<BiddingRound>,
     /// Rounds dropped to keep the timeline bounded.
     pub dropped: usize,
-    /// Every round that switched controllers, from the start.
-    pub switches: Vec<BiddingRound>,
+    /// The rounds that switched controllers, oldest first: the latest
+    /// [`SupervisorConfig::max_switches`] of them (older ones are counted in
+    /// `switches_dropped`, so that an hour of falls and recoveries keeps memory flat).
+    pub switches: VecDeque<BiddingRound>,
+    /// Switches dropped to keep the timeline bounded.
+    pub switches_dropped: usize,
     /// Rounds held in all.
     pub total_rounds: usize,
 }
 
 impl Timeline {
+    /// Switches in all since the start, dropped ones included: a running count to pass to
+    /// [`Self::switches_since`].
+    pub fn switch_count(&self) -> usize {
+        self.switches_dropped + self.switches.len()
+    }
+
+    /// The switches after the first `count` (a [`Self::switch_count`] taken earlier), those
+    /// still kept.
+    pub fn switches_since(&self, count: usize) -> impl Iterator<Item = &BiddingRound> {
+        self.switches
+            .iter()
+            .skip(count.saturating_sub(self.switches_dropped))
+    }
+
     /// The largest number of switches inside any window of `window` seconds.
     pub fn max_switches_in(&self, window: f32) -> usize {
         let t: Vec<f32> = self.switches.iter().map(|r| r.time).collect();
@@ -713,7 +735,11 @@ impl Supervisor {
         };
         self.timeline.total_rounds += 1;
         if round.switched() {
-            self.timeline.switches.push(round.clone());
+            self.timeline.switches.push_back(round.clone());
+            while self.timeline.switches.len() > self.config.max_switches.max(1) {
+                self.timeline.switches.pop_front();
+                self.timeline.switches_dropped += 1;
+            }
         }
         self.timeline.rounds.push_back(round);
         while self.timeline.rounds.len() > self.config.max_rounds.max(1) {

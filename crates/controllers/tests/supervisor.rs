@@ -220,7 +220,7 @@ fn weights_change_the_winner_and_start_a_round() {
     sim.step().unwrap();
     {
         let sup = sim.supervisor(0).unwrap();
-        let last = sup.timeline().switches.last().unwrap();
+        let last = sup.timeline().switches.back().unwrap();
         assert_eq!(last.reason, RoundReason::WeightChanged);
         assert_eq!(last.winner, "ragdoll");
         let b = last
@@ -543,4 +543,34 @@ fn an_empty_supervisor_is_an_error_not_a_panic() {
         .update(&mut sim.world, &sim.physics, 1.0 / 60.0)
         .unwrap_err();
     assert!(matches!(err, ControllerError::InvalidConfig(_)), "{err}");
+}
+
+/// The switch list is bounded: beyond `max_switches` the oldest are dropped and counted, the
+/// running count goes on, and the events of a simulation still report every switch once.
+#[test]
+fn switches_are_bounded_and_still_counted() {
+    use marionette_controllers::{SimEvent, SupervisorConfig};
+    let mut sim = scene(&["ragdoll", "broken"]);
+    sim.supervisor_mut(0).unwrap().set_config(SupervisorConfig {
+        max_switches: 3,
+        ..Default::default()
+    });
+    let mut events = 0;
+    for _ in 0..20 * 60 {
+        sim.step().unwrap();
+        events += sim
+            .drain_events()
+            .filter(|e| matches!(e, SimEvent::Switched { .. }))
+            .count();
+    }
+    let sup = sim.supervisor(0).unwrap();
+    let t = sup.timeline();
+    // Five wins and five failures of the broken controller (see the test above).
+    assert_eq!(t.switch_count(), 10);
+    assert_eq!(t.switches.len(), 3);
+    assert_eq!(t.switches_dropped, 7);
+    assert_eq!(events, 10, "every switch reported once");
+    assert_eq!(t.switches_since(8).count(), 2);
+    assert_eq!(t.switches_since(2).count(), 3, "the dropped ones are gone");
+    assert_eq!(t.switches_since(10).count(), 0);
 }
