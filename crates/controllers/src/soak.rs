@@ -63,8 +63,8 @@ pub struct SoakReport {
     /// Times a character was stood up again.
     pub stand_ups: usize,
     /// Stand-ups after which the balance controller held the character within a second (the
-    /// others fell again at once: the supervisor's state needs a few frames after a
-    /// teleport before balance bids, and the ragdoll holds the body meanwhile).
+    /// others fell again at once: balance was often still cooling down after failing at the
+    /// pushes before, so the ragdoll held the body).
     pub stand_ups_balanced: usize,
     /// Physics buffers after the first frame and at the end (bytes).
     pub buffer_bytes: (usize, usize),
