@@ -24,7 +24,7 @@
 //!   body to the ragdoll. Entry conditions are stricter than exit ones (hysteresis).
 
 use glam::{Vec2, Vec3};
-use marionette_physics::{Joint, OrientationDrive, Spring};
+use marionette_physics::{OrientationDrive, Spring};
 use serde::{Deserialize, Serialize};
 
 use crate::controller::{ControlContext, Controller, Goal, Status};
@@ -211,11 +211,7 @@ impl Controller for BalanceController {
         self.beyond_since = None;
         for j in 0..character.joints.len() {
             let (pa, pb) = character.joint_parts[j];
-            let joint: Joint = ctx
-                .world()
-                .get::<&Joint>(character.joints[j])
-                .map(|j| (*j).clone())
-                .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
+            let joint = ctx.joint(j)?;
             let pivot = state.body_poses[pa].transform_point(joint.local_frame_a.position);
             // The load: the side away from the feet.
             let sub = &character.child_subtree[j];
@@ -313,11 +309,7 @@ impl Controller for BalanceController {
         for ((j, _, c, sole), share) in feet.into_iter().zip(shares) {
             let foot_cop = sole.clamp_inside(c + shift, p.cop_margin);
             let (pa, _) = character.joint_parts[j];
-            let frame_a = ctx
-                .world()
-                .get::<&Joint>(character.joints[j])
-                .map(|j| j.local_frame_a)
-                .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
+            let frame_a = ctx.joint(j)?.local_frame_a;
             let world_frame_a = s.body_poses[pa].mul_pose(&frame_a);
             let ankle = world_frame_a.position;
             let cop3 = Vec3::new(foot_cop.x, sole.ground_height, foot_cop.y);

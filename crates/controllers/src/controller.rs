@@ -181,6 +181,16 @@ impl<'w> ControlContext<'w> {
         self.goal
     }
 
+    /// A copy of the character's joint `joint` as it is in the world (frames, axes, drives).
+    /// Errors: an index out of range, a joint gone from the world.
+    pub fn joint(&self, joint: usize) -> Result<Joint, ControllerError> {
+        let e = self.joint_entity(joint)?;
+        self.world
+            .get::<&Joint>(e)
+            .map(|j| (*j).clone())
+            .map_err(|_| ControllerError::MissingEntity(format!("joint {joint}")))
+    }
+
     fn joint_entity(&self, joint: usize) -> Result<hecs::Entity, ControllerError> {
         self.character
             .joints

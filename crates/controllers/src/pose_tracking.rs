@@ -29,7 +29,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use glam::{Quat, Vec3};
-use marionette_physics::{Joint, OrientationDrive, Spring};
+use marionette_physics::{OrientationDrive, Spring};
 use marionette_rig::{RagdollSettings, SkinnedModel};
 use serde::{Deserialize, Serialize};
 
@@ -424,11 +424,7 @@ impl Controller for PoseTrackingController {
             if p.balance_legs && is_leg(name) {
                 continue;
             }
-            let joint: Joint = ctx
-                .world()
-                .get::<&Joint>(character.joints[j])
-                .map(|j| (*j).clone())
-                .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
+            let joint = ctx.joint(j)?;
             // The mass the joint moves (its child side) and its lever arm.
             let pivot = state.body_poses[pa].transform_point(joint.local_frame_a.position);
             let (m, com) = state.mass_and_com(character, &character.child_subtree[j]);

@@ -118,6 +118,27 @@ pub struct ProtectiveFallController {
     pub direction: Option<Vec2>,
 }
 
+/// Holds joint `j` at the relative rotation `target` with a critically damped frequency drive
+/// of `hertz`, capped at the child's human strength.
+fn hold_joint(
+    ctx: &mut ControlContext,
+    j: usize,
+    target: Quat,
+    hertz: f32,
+) -> Result<(), ControllerError> {
+    let c = ctx.character();
+    let drive = OrientationDrive {
+        target,
+        target_angular_velocity: Vec3::ZERO,
+        spring: Spring::Frequency {
+            hertz,
+            damping_ratio: 1.0,
+        },
+        max_torque: human_torque_cap(&c.part_names[c.joint_parts[j].1]),
+    };
+    ctx.set_orientation_drive(j, Some(drive))
+}
+
 /// World position of a joint's anchor on its parent body.
 fn anchor(world: &hecs::World, joint: hecs::Entity) -> Option<Vec3> {
     let j = world.get::<&Joint>(joint).ok()?;
@@ -253,28 +274,10 @@ impl Controller for ProtectiveFallController {
             // The elbow slightly bent: flexion is the joint frame's negative swing Y (the rig's
             // convention for a hinge about the frame's Y), straight at the bind pose.
             let flex = Quat::from_rotation_y(-p.elbow_flex_deg.to_radians());
-            let drive = OrientationDrive {
-                target: flex,
-                target_angular_velocity: Vec3::ZERO,
-                spring: Spring::Frequency {
-                    hertz: p.arm_hertz,
-                    damping_ratio: 1.0,
-                },
-                max_torque: human_torque_cap(&c.part_names[c.joint_parts[elbow_joint].1]),
-            };
-            ctx.set_orientation_drive(elbow_joint, Some(drive))?;
+            hold_joint(ctx, elbow_joint, flex, p.arm_hertz)?;
         }
         for (j, relative) in self.head.clone() {
-            let drive = OrientationDrive {
-                target: relative,
-                target_angular_velocity: Vec3::ZERO,
-                spring: Spring::Frequency {
-                    hertz: p.head_hertz,
-                    damping_ratio: 1.0,
-                },
-                max_torque: human_torque_cap(&c.part_names[c.joint_parts[j].1]),
-            };
-            ctx.set_orientation_drive(j, Some(drive))?;
+            hold_joint(ctx, j, relative, p.head_hertz)?;
         }
         Ok(())
     }
