@@ -68,3 +68,28 @@ impl ControllerError {
         ControllerError::InvalidConfig(message.into())
     }
 }
+
+/// Checks a controller's numeric parameters: every `positive` one finite and > 0, every
+/// `non_negative` one finite and >= 0; the first that is not names itself and `what`.
+pub(crate) fn check_params(
+    what: &str,
+    positive: &[(&str, f32)],
+    non_negative: &[(&str, f32)],
+) -> Result<(), ControllerError> {
+    let bad = |name: &str, v: f32, rule: &str| {
+        Err(ControllerError::config(format!(
+            "{what}: {name} = {v} must be finite and {rule}"
+        )))
+    };
+    for &(name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return bad(name, v, "positive");
+        }
+    }
+    for &(name, v) in non_negative {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(name, v, ">= 0");
+        }
+    }
+    Ok(())
+}

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::balance::{BalanceController, BalanceParams, human_torque_cap};
 use crate::controller::{ControlContext, Controller, Goal, Status};
-use crate::error::ControllerError;
+use crate::error::{ControllerError, check_params};
 
 /// A clip resampled at a fixed rate as every part's model-space body rotation.
 #[derive(Clone, Debug, PartialEq)]
@@ -195,38 +195,23 @@ impl Default for PoseTrackingParams {
 
 impl PoseTrackingParams {
     fn validate(&self) -> Result<(), ControllerError> {
-        let positive = [
-            ("playback_speed", self.playback_speed),
-            ("stiffness_scale", self.stiffness_scale),
-            ("fail_error_deg", self.fail_error_deg),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ControllerError::config(format!(
-                    "pose tracking: {name} = {v} must be finite and positive"
-                )));
-            }
-        }
-        let non_negative = [
+        let mut non_negative = vec![
             ("damping_ratio", self.damping_ratio),
             ("min_stiffness", self.min_stiffness),
             ("fail_time", self.fail_time),
             ("fail_tilt_deg", self.fail_tilt_deg),
             ("start_s", self.start_s),
         ];
-        for (name, v) in non_negative.into_iter().chain(
-            self.strength
-                .iter()
-                .map(|(k, v)| (k.as_str(), *v))
-                .collect::<Vec<_>>(),
-        ) {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ControllerError::config(format!(
-                    "pose tracking: {name} = {v} must be finite and >= 0"
-                )));
-            }
-        }
-        Ok(())
+        non_negative.extend(self.strength.iter().map(|(k, v)| (k.as_str(), *v)));
+        check_params(
+            "pose tracking",
+            &[
+                ("playback_speed", self.playback_speed),
+                ("stiffness_scale", self.stiffness_scale),
+                ("fail_error_deg", self.fail_error_deg),
+            ],
+            &non_negative,
+        )
     }
 
     /// The strength of part `name`: the value of the longest matching prefix, else 1.
@@ -333,23 +318,6 @@ impl PoseTrackingController {
         if q.w < 0.0 { -q } else { q }
     }
 
-    /// Mean angle between each tracked joint's relative rotation and its target (rad).
-    fn tracking_error(&self, ctx: &ControlContext, t: f32) -> f32 {
-        if self.tracked.is_empty() {
-            return 0.0;
-        }
-        let s = ctx.state();
-        let sum: f32 = self
-            .tracked
-            .iter()
-            .filter_map(|tr| {
-                let current = s.joints.get(tr.joint)?.relative;
-                Some(current.angle_between(self.target(tr, t)))
-            })
-            .sum();
-        sum / self.tracked.len() as f32
-    }
-
     fn clip_is_over(&self, time: f32) -> bool {
         !self.params.looping
             && self.params.start_s + (time - self.start) * self.params.playback_speed
@@ -454,9 +422,16 @@ impl Controller for PoseTrackingController {
         let t = self.clip_time(time);
         let h = 1.0 / self.clip.rate_hz;
         let speed = self.params.playback_speed;
+        let state = ctx.state();
+        // The mean angle between each tracked joint's rotation (this frame's state) and its
+        // target, for the failure test.
+        let mut error_sum = 0.0;
         for i in 0..self.tracked.len() {
             let tr = &self.tracked[i];
             let target = self.target(tr, t);
+            if let Some(js) = state.joints.get(tr.joint) {
+                error_sum += js.relative.angle_between(target);
+            }
             // The target's angular velocity in the target frame: d/dt q = q w / 2.
             let ahead = self.target(tr, (t + h).min(self.clip.duration));
             let span = (t + h).min(self.clip.duration) - t;
@@ -477,7 +452,11 @@ impl Controller for PoseTrackingController {
         if self.params.balance_legs {
             self.balance.step(ctx, dt)?;
         }
-        self.last_error = self.tracking_error(ctx, t);
+        self.last_error = if self.tracked.is_empty() {
+            0.0
+        } else {
+            error_sum / self.tracked.len() as f32
+        };
         if self.last_error > self.params.fail_error_deg.to_radians() {
             self.error_since.get_or_insert(time);
         } else {

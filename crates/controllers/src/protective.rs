@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::balance::human_torque_cap;
 use crate::controller::{ControlContext, Controller, Goal, Status};
-use crate::error::ControllerError;
+use crate::error::{ControllerError, check_params};
 
 /// The protective-fall controller's parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -68,25 +68,21 @@ impl Default for ProtectiveFallParams {
 
 impl ProtectiveFallParams {
     fn validate(&self) -> Result<(), ControllerError> {
-        let fields = [
-            ("trigger_excursion", self.trigger_excursion),
-            ("trigger_tilt_deg", self.trigger_tilt_deg),
-            ("min_com_height", self.min_com_height),
-            ("reach_down_deg", self.reach_down_deg),
-            ("arm_hertz", self.arm_hertz),
-            ("elbow_flex_deg", self.elbow_flex_deg),
-            ("head_hertz", self.head_hertz),
-            ("rest_speed", self.rest_speed),
-            ("max_time_s", self.max_time_s),
-        ];
-        for (name, v) in fields {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ControllerError::config(format!(
-                    "protective fall: {name} = {v} must be finite and >= 0"
-                )));
-            }
-        }
-        Ok(())
+        check_params(
+            "protective fall",
+            &[],
+            &[
+                ("trigger_excursion", self.trigger_excursion),
+                ("trigger_tilt_deg", self.trigger_tilt_deg),
+                ("min_com_height", self.min_com_height),
+                ("reach_down_deg", self.reach_down_deg),
+                ("arm_hertz", self.arm_hertz),
+                ("elbow_flex_deg", self.elbow_flex_deg),
+                ("head_hertz", self.head_hertz),
+                ("rest_speed", self.rest_speed),
+                ("max_time_s", self.max_time_s),
+            ],
+        )
     }
 }
 
@@ -245,12 +241,12 @@ impl Controller for ProtectiveFallController {
         };
         let c = ctx.character();
         let s = ctx.state();
-        let p = self.params.clone();
+        let p = &self.params;
         let gravity = ctx.physics().settings.gravity;
         let down = p.reach_down_deg.to_radians();
         let reach = (Vec3::new(dir.x, 0.0, dir.y) * down.cos() - Vec3::Y * down.sin()).normalize();
         let w = std::f32::consts::TAU * p.arm_hertz;
-        for arm in self.arms.clone() {
+        for &arm in &self.arms {
             let (parent, upper) = c.joint_parts[arm.shoulder];
             let Some(elbow_joint) = arm.elbow else {
                 continue;
@@ -276,7 +272,7 @@ impl Controller for ProtectiveFallController {
             let flex = Quat::from_rotation_y(-p.elbow_flex_deg.to_radians());
             hold_joint(ctx, elbow_joint, flex, p.arm_hertz)?;
         }
-        for (j, relative) in self.head.clone() {
+        for &(j, relative) in &self.head {
             hold_joint(ctx, j, relative, p.head_hertz)?;
         }
         Ok(())
