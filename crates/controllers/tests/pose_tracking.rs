@@ -229,6 +229,7 @@ fn follows_the_arm_motions_while_the_legs_balance() {
         rms(&r.errors).to_degrees(),
         r.errors.iter().cloned().fold(0.0, f32::max).to_degrees(),
     );
+    eprintln!("arm section: mean joint error {rms_deg:.2} deg RMS, {max_deg:.2} at worst");
     assert!(rms_deg < 5.0, "mean joint error {rms_deg:.2} deg RMS");
     assert!(max_deg < 12.0, "mean joint error {max_deg:.2} deg at worst");
 
@@ -236,6 +237,7 @@ fn follows_the_arm_motions_while_the_legs_balance() {
     limp.strength.insert(String::new(), 0.0);
     let r = run(limp, 5.0, 0.0);
     let limp_rms = rms(&r.errors).to_degrees();
+    eprintln!("without drives: {limp_rms:.2} deg RMS");
     assert!(
         limp_rms > 4.0 * rms_deg,
         "without drives the error is {limp_rms:.2} deg RMS, tracking {rms_deg:.2}"

@@ -151,6 +151,7 @@ fn hands_meet_the_ground_before_the_chest_in_forward_falls() {
         count(&protected, hands_first),
         count(&protected, head_caught),
     );
+    eprintln!("protected: hands first in {hands} of 10, head caught in {heads} of 10");
     assert!(
         hands >= 7,
         "hands first in {hands} of 10:\n{}",
@@ -163,6 +164,7 @@ fn hands_meet_the_ground_before_the_chest_in_forward_falls() {
     );
     // Without it the body falls as a plank: the controller is what puts the hands first.
     let (limp_hands, limp_heads) = (count(&limp, hands_first), count(&limp, head_caught));
+    eprintln!("without: hands first in {limp_hands} of 10, head caught in {limp_heads} of 10");
     assert!(
         limp_hands < hands && limp_heads < heads,
         "without:\n{}",
