@@ -279,6 +279,33 @@ fn load_buffers(
     Ok(buffers)
 }
 
+/// What the `gltf` crate's own validation indexes without a bounds check (found by fuzzing,
+/// gltf-json 1.4.1): a primitive's `POSITION` accessor. Checked here first, so such a file is
+/// an error instead of a panic.
+fn check_before_validation(root: &gltf::json::Root, path: &Path) -> Result<(), RigError> {
+    use gltf::json::validation::Checked;
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            let positions = primitive
+                .attributes
+                .get(&Checked::Valid(gltf::json::mesh::Semantic::Positions));
+            if let Some(index) = positions
+                && index.value() >= root.accessors.len()
+            {
+                return Err(gltf_error(
+                    path,
+                    format!(
+                        "mesh {m} primitive {p}: POSITION accessor {} does not exist ({} accessors)",
+                        index.value(),
+                        root.accessors.len()
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn load_bytes(
     bytes: &[u8],
     path: PathBuf,
@@ -286,7 +313,7 @@ fn load_bytes(
     options: &GltfOptions,
 ) -> Result<SkinnedModel, RigError> {
     check_glb_header(bytes, &path)?;
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| {
+    let parse_error = |e: gltf::Error| {
         let kind = match e {
             gltf::Error::Binary(_) => "GLB container error",
             gltf::Error::Deserialize(_) => "JSON error",
@@ -294,8 +321,11 @@ fn load_bytes(
             _ => "cannot parse",
         };
         gltf_error(&path, format!("{kind}: {e}"))
-    })?;
-    let gltf::Gltf { document, blob } = gltf;
+    };
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(parse_error)?;
+    check_before_validation(document.as_json(), &path)?;
+    let document = gltf::Document::from_json(document.into_json()).map_err(parse_error)?;
     let buffers = load_buffers(&document, blob, base, &path)?;
     let loader = Loader {
         path,

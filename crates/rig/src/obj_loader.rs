@@ -267,6 +267,11 @@ fn read_obj(path: &Path) -> Result<Vec<tobj::Model>, RigError> {
         path: path.to_path_buf(),
         source,
     })?;
+    parse_obj(&bytes, path)
+}
+
+/// Parses OBJ bytes; `path` names them in errors.
+fn parse_obj(bytes: &[u8], path: &Path) -> Result<Vec<tobj::Model>, RigError> {
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,
@@ -274,14 +279,13 @@ fn read_obj(path: &Path) -> Result<Vec<tobj::Model>, RigError> {
         ignore_lines: true,
     };
     // Materials are not needed: refuse to read them rather than touch other files.
-    let (models, _materials) =
-        tobj::load_obj_buf(&mut BufReader::new(&bytes[..]), &options, |_| {
-            Err(tobj::LoadError::OpenFileFailed)
-        })
-        .map_err(|e| RigError::Obj {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+    let (models, _materials) = tobj::load_obj_buf(&mut BufReader::new(bytes), &options, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|e| RigError::Obj {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     Ok(models)
 }
 
@@ -415,13 +419,51 @@ pub fn load_obj_skinned(
         path: skeleton_path.to_path_buf(),
         source,
     })?;
-    let (mut skeleton, tails) = parse_skeleton(&text, skeleton_path)?;
+    let skeleton = parse_skeleton(&text, skeleton_path)?;
+    let models = read_obj(obj_path)?;
+    bind_obj_skin(models, skeleton, obj_path, options)
+}
+
+/// [`load_obj_skinned`] on files held in memory: the OBJ's bytes and the skeleton file's
+/// text. `name` identifies the model in errors and in [`SkinnedModel::source`]; material
+/// libraries are never read.
+///
+/// ```
+/// use marionette_rig::obj_loader::{ObjOptions, load_obj_skinned_from_memory};
+///
+/// let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n";
+/// let skeleton = "root - 0 0 0  1 0 0\n";
+/// let options = ObjOptions { group: None, scale: 1.0 };
+/// let model = load_obj_skinned_from_memory(obj, skeleton, "tetra", &options)?;
+/// assert_eq!(model.mesh.positions.len(), 4);
+/// # Ok::<(), marionette_rig::RigError>(())
+/// ```
+pub fn load_obj_skinned_from_memory(
+    obj: &[u8],
+    skeleton_text: &str,
+    name: &str,
+    options: &ObjOptions,
+) -> Result<SkinnedModel, RigError> {
+    let path = Path::new(name);
+    check_scale(options.scale, path)?;
+    let skeleton = parse_skeleton(skeleton_text, path)?;
+    let models = parse_obj(obj, path)?;
+    bind_obj_skin(models, skeleton, path, options)
+}
+
+/// The shared tail of the OBJ skin loaders: scale the skeleton, pick and merge the OBJ's
+/// groups, bind every vertex to its nearest bone segment.
+fn bind_obj_skin(
+    models: Vec<tobj::Model>,
+    (mut skeleton, tails): (Skeleton, Vec<Vec3>),
+    obj_path: &Path,
+    options: &ObjOptions,
+) -> Result<SkinnedModel, RigError> {
     for bone in &mut skeleton.bones {
         bone.bind_transform.w_axis =
             (bone.bind_transform.w_axis.truncate() * options.scale).extend(1.0);
         bone.rest_local.w_axis = (bone.rest_local.w_axis.truncate() * options.scale).extend(1.0);
     }
-    let models = read_obj(obj_path)?;
     let chosen: Vec<&tobj::Model> = match &options.group {
         Some(group) => models.iter().filter(|m| &m.name == group).collect(),
         None => models.iter().collect(),
