@@ -57,6 +57,17 @@ pub enum ControllerError {
     /// The physics engine refused the world.
     #[error(transparent)]
     Physics(#[from] PhysicsError),
+    /// The check after a physics step ([`marionette_physics::StepChecks`]) tripped on one of a
+    /// character's bodies: the physics error, with the character and part it belongs to.
+    #[error("character '{character}', part '{part}': {source}")]
+    BodyCheck {
+        /// The character's name.
+        character: String,
+        /// The part (bone) name.
+        part: String,
+        /// The physics crate's report (a [`PhysicsError::StepCheck`]).
+        source: PhysicsError,
+    },
     /// An entity of the character is gone from the world.
     #[error("an entity of the character is missing from the world: {0}")]
     MissingEntity(String),

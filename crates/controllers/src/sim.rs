@@ -11,7 +11,9 @@
 use std::str::FromStr;
 
 use glam::Vec3;
-use marionette_physics::{PhysicsContext, PhysicsSnapshot, Pose, RigidBody, Settings};
+use marionette_physics::{
+    PhysicsContext, PhysicsError, PhysicsSnapshot, Pose, RigidBody, Settings,
+};
 
 use crate::controller::add_external_force;
 use crate::error::ControllerError;
@@ -512,7 +514,9 @@ impl Simulation {
         let now = self.time + self.dt;
         self.pushes.retain(|p| p.start + p.duration > now);
         let controlled = std::time::Instant::now();
-        self.physics.step(&mut self.world, self.dt)?;
+        if let Err(e) = self.physics.step(&mut self.world, self.dt) {
+            return Err(self.name_the_body(e));
+        }
         self.events
             .extend(self.physics.drain_events().map(SimEvent::Physics));
         self.last_timing = FrameTiming {
@@ -521,6 +525,27 @@ impl Simulation {
         };
         self.time += self.dt;
         Ok(())
+    }
+
+    /// A step check that tripped on a character's body, with the character and part named.
+    fn name_the_body(&self, e: PhysicsError) -> ControllerError {
+        let PhysicsError::StepCheck { entity, .. } = &e else {
+            return e.into();
+        };
+        for &s in &self.characters {
+            let Ok(sup) = self.world.get::<&Supervisor>(s) else {
+                continue;
+            };
+            let c = sup.character();
+            if let Some(i) = c.bodies.iter().position(|b| b == entity) {
+                return ControllerError::BodyCheck {
+                    character: c.name.clone(),
+                    part: c.part_names[i].clone(),
+                    source: e,
+                };
+            }
+        }
+        e.into()
     }
 
     /// The events of the last frame, in order: controller switches (by character), then the

@@ -1,6 +1,7 @@
 //! The soak: a long headless run of characters pushed at random, falling and being stood up
-//! again, that checks after every frame that the world stays finite and no body leaves, and
-//! tracks the physics buffers. This module owns [`SoakOptions`], [`SoakReport`] and
+//! again, that checks after every frame that the world stays finite and no body leaves (with
+//! the physics step checks on, in release builds too: no body at the solver's speed bounds,
+//! nothing zeroed by the solver), and tracks the physics buffers. This module owns [`SoakOptions`], [`SoakReport`] and
 //! [`run_soak`]; `marionette soak` runs it for an hour, `cargo test` for a minute.
 //!
 //! Every few seconds (uniformly `push_every_s` to 5/3 of it) one character, chosen by a seeded
@@ -125,6 +126,8 @@ pub fn run_soak(
         .map(|c| Vec2::from_array(c.position))
         .collect();
     let (mut sim, models) = scene.build_with_models(&registry)?;
+    // The step checks run in every build here: a soak is where a rare blow-up shows.
+    sim.physics.settings.checks.enabled = true;
     let (model, settings) = &models[0];
     let clip = model
         .animations

@@ -434,3 +434,33 @@ fn per_character_settings_from_a_scene_file() {
         assert!(err.to_string().contains("bad"), "{field}: {err}");
     }
 }
+
+/// A character flung past the solver's speed bound trips the check after the step (on in
+/// tests); the simulation's error names the character and the part, not only an entity.
+#[test]
+fn a_step_check_names_the_character_and_part() {
+    use marionette_controllers::{ControllerError, ControllerRegistry, SceneFile};
+    let mut sim = SceneFile::single("humanoid", &["ragdoll"])
+        .build(&ControllerRegistry::with_builtins())
+        .unwrap();
+    sim.physics.settings.checks.enabled = true;
+    sim.step().unwrap();
+    // The whole character thrown at 300 m/s: the solver clamps every body to 100 m/s.
+    let bodies = sim.supervisor(0).unwrap().character().bodies.clone();
+    let names = sim.supervisor(0).unwrap().character().part_names.clone();
+    for &b in &bodies {
+        sim.world.get::<&mut Velocity>(b).unwrap().linear = Vec3::new(300.0, 0.0, 0.0);
+    }
+    match sim.step() {
+        Err(ControllerError::BodyCheck {
+            character,
+            part,
+            source,
+        }) => {
+            assert_eq!(character, "character0");
+            assert!(names.contains(&part), "{part}");
+            assert!(source.to_string().contains("linear speed"), "{source}");
+        }
+        other => panic!("expected a body check, got {other:?}"),
+    }
+}

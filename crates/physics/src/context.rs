@@ -56,6 +56,10 @@ pub struct StepStats {
     pub solver_groups: usize,
     /// Wall-clock time of each stage (s), for profiling and the viewer's performance panel.
     pub timings: StageTimings,
+    /// The first body whose velocity the solver found non-finite this step and set to zero
+    /// (none in a healthy simulation): contained, and reported here even when
+    /// [`StepChecks`](crate::StepChecks) are off.
+    pub zeroed_velocity: Option<hecs::Entity>,
 }
 
 /// Wall-clock seconds spent in each stage of one step.
@@ -309,8 +313,10 @@ impl PhysicsContext {
 
     /// Advances `world` by `dt` seconds.
     ///
-    /// Returns an error, and changes nothing, when `dt` or anything in the world is invalid
-    /// (non-finite poses, velocities or forces, joints naming missing bodies, ...).
+    /// Returns an error, and changes nothing, when `dt`, the settings or anything in the world
+    /// is invalid (non-finite poses, velocities or forces, joints naming missing bodies, ...).
+    /// With [`StepChecks`](crate::StepChecks) enabled (debug builds and tests), a step that
+    /// ends in an insane state returns [`PhysicsError::StepCheck`] after it was taken.
     pub fn step(&mut self, world: &mut hecs::World, dt: f32) -> Result<StepStats, PhysicsError> {
         // 1. Validate: from here on nothing can fail.
         let mut clock = std::time::Instant::now();
@@ -320,7 +326,7 @@ impl PhysicsContext {
             clock = now;
             t
         };
-        validate::validate_world(world, dt)?;
+        validate::validate_world(world, &self.settings, dt)?;
         let mut stats = StepStats::default();
         let settings = self.settings;
         let substeps = settings.substeps.max(1);
@@ -383,7 +389,7 @@ impl PhysicsContext {
             &scratch.kinds,
             self.islands.roots(),
         );
-        scratch.groups.solve(
+        let zeroed = scratch.groups.solve(
             &mut scratch.solver_bodies,
             &mut scratch.joint_constraints,
             &mut scratch.contact_constraints,
@@ -397,6 +403,7 @@ impl PhysicsContext {
             settings.parallel,
         );
         stats.solver_groups = scratch.groups.len();
+        stats.zeroed_velocity = zeroed.map(|id| scratch.entities[id as usize]);
         stats.timings.solve = lap();
         // 9. Store impulses.
         self.store_impulses(world);
@@ -420,8 +427,13 @@ impl PhysicsContext {
         }
         // 12. Events.
         self.collect_events(world, h);
+        let step = self.step_count;
         self.step_count += 1;
         stats.timings.finish = lap();
+        // 13. Checks (debug builds and tests): they read only, so the world evolves the same.
+        if settings.checks.enabled {
+            validate::check_after_step(world, &settings.checks, step, stats.zeroed_velocity)?;
+        }
         Ok(stats)
     }
 
@@ -612,7 +624,7 @@ impl PhysicsContext {
     ///
     /// Returns an error, and changes nothing, when the world is invalid.
     pub fn detect_contacts(&mut self, world: &mut hecs::World) -> Result<(), PhysicsError> {
-        validate::validate_world(world, 1.0)?;
+        validate::validate_world(world, &self.settings, 1.0)?;
         self.gather(world, 0.0);
         self.find_candidate_pairs(world);
         self.matched_points = 0;

@@ -62,6 +62,20 @@ pub enum PhysicsError {
     /// An entity that does not exist or lacks the component asked for.
     #[error("entity {0:?} is not a rigid body of this world")]
     NoSuchBody(hecs::Entity),
+    /// A [`Settings`](crate::Settings) field out of its range.
+    #[error("invalid settings: {0}")]
+    InvalidSettings(String),
+    /// The check after a step tripped (see [`StepChecks`](crate::StepChecks)): the step was
+    /// taken, and this body is in a state no sane simulation reaches.
+    #[error("after step {step}: body {entity:?}: {reason}")]
+    StepCheck {
+        /// The number of the step that tripped it (0 for the first step of a context).
+        step: u64,
+        /// The body.
+        entity: hecs::Entity,
+        /// What is wrong, with its values.
+        reason: String,
+    },
     /// A snapshot restored into a world whose entities no longer match it.
     #[error("snapshot does not match the world: {0}")]
     SnapshotMismatch(String),

@@ -42,7 +42,7 @@ pub use joint::{
 };
 pub use math::Pose;
 pub use memory::MemoryReport;
-pub use settings::Settings;
+pub use settings::{MAX_SUBSTEPS, Settings, StepChecks};
 pub use shape::{Aabb, ConvexHull, MassProperties, Shape, TriMesh};
 pub use snapshot::{PhysicsSnapshot, state_hash};
 

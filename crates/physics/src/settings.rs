@@ -2,6 +2,8 @@
 
 use glam::Vec3;
 
+use crate::error::PhysicsError;
+
 /// Settings of a [`PhysicsContext`](crate::PhysicsContext).
 ///
 /// The defaults are tuned for humanoids at 60 Hz: 4 substeps, contact slop 5 mm.
@@ -52,7 +54,46 @@ pub struct Settings {
     /// through rayon's shared queue, which allocates a small block about every 63 steps; a game
     /// loop running inside `ThreadPool::install` allocates nothing.
     pub parallel: bool,
+    /// The checks after each step (on in debug builds and tests, off in release builds).
+    pub checks: StepChecks,
 }
+
+/// The validation pass after each step: every body's pose and velocity finite, no dynamic
+/// body at the speed bounds, and no velocity the solver had to zero because it came out
+/// non-finite. When one trips, [`PhysicsContext::step`](crate::PhysicsContext::step) returns
+/// [`PhysicsError::StepCheck`] naming the body and what was wrong; the step has been taken
+/// (the world holds the state that tripped it, for inspection). The checks only read: the
+/// world evolves bit for bit the same with them on or off.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepChecks {
+    /// Whether the checks run. Default: `cfg!(debug_assertions)`, so debug builds and
+    /// `cargo test` check every step and release builds pay nothing.
+    pub enabled: bool,
+    /// A dynamic body this fast after a step trips the check (m/s). Default: the solver's
+    /// own clamp ([`Settings::max_linear_speed`], 100 m/s): a body that reaches it was being
+    /// clamped, which is a blow-up or a body driven faster than the world allows.
+    pub max_linear_speed: f32,
+    /// Likewise for the angular speed (rad/s); default the solver's clamp, 100 rad/s.
+    pub max_angular_speed: f32,
+}
+
+impl Default for StepChecks {
+    fn default() -> Self {
+        StepChecks {
+            enabled: cfg!(debug_assertions),
+            max_linear_speed: DEFAULT_MAX_LINEAR_SPEED,
+            max_angular_speed: DEFAULT_MAX_ANGULAR_SPEED,
+        }
+    }
+}
+
+/// The solver's default speed clamps (m/s, rad/s), shared by the step checks' defaults.
+const DEFAULT_MAX_LINEAR_SPEED: f32 = 100.0;
+const DEFAULT_MAX_ANGULAR_SPEED: f32 = 100.0;
+
+/// Most substeps (and solve or relax iterations) a step may ask for: beyond this a step would
+/// take seconds, which is a typo, not a setting.
+pub const MAX_SUBSTEPS: u32 = 256;
 
 impl Default for Settings {
     fn default() -> Self {
@@ -70,18 +111,90 @@ impl Default for Settings {
             joint_damping_ratio: 2.0,
             warm_starting: true,
             restitution_threshold: 1.0,
-            max_linear_speed: 100.0,
-            max_angular_speed: 100.0,
+            max_linear_speed: DEFAULT_MAX_LINEAR_SPEED,
+            max_angular_speed: DEFAULT_MAX_ANGULAR_SPEED,
             sleeping: true,
             sleep_linear_threshold: 0.05,
             sleep_angular_threshold: 0.05,
             time_to_sleep: 0.5,
             parallel: true,
+            checks: StepChecks::default(),
         }
     }
 }
 
 impl Settings {
+    /// Checks every field: finite where a number must be (the speed clamps and
+    /// `time_to_sleep` may be infinite, to switch them off), positive where it divides, counts
+    /// at most [`MAX_SUBSTEPS`]. [`PhysicsContext::step`](crate::PhysicsContext::step) calls it
+    /// first, so bad settings are an error, never a NaN or a step that does not end.
+    ///
+    /// ```
+    /// use marionette_physics::Settings;
+    ///
+    /// assert!(Settings::default().validate().is_ok());
+    /// let typo = Settings { substeps: 40_000, ..Settings::default() };
+    /// assert!(typo.validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<(), PhysicsError> {
+        let bad =
+            |field: &str, why: &str| Err(PhysicsError::InvalidSettings(format!("{field} {why}")));
+        if !self.gravity.is_finite() {
+            return bad("gravity", &format!("must be finite, got {}", self.gravity));
+        }
+        for (field, n) in [
+            ("substeps", self.substeps),
+            ("solve_iterations", self.solve_iterations),
+            ("relax_iterations", self.relax_iterations),
+        ] {
+            if n > MAX_SUBSTEPS {
+                return bad(field, &format!("must be at most {MAX_SUBSTEPS}, got {n}"));
+            }
+        }
+        for (field, v) in [
+            ("contact_hertz", self.contact_hertz),
+            ("joint_hertz", self.joint_hertz),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, &format!("must be finite and positive, got {v}"));
+            }
+        }
+        for (field, v) in [
+            ("contact_damping_ratio", self.contact_damping_ratio),
+            ("joint_damping_ratio", self.joint_damping_ratio),
+            ("contact_push_max_velocity", self.contact_push_max_velocity),
+            ("contact_slop", self.contact_slop),
+            ("speculative_distance", self.speculative_distance),
+            ("restitution_threshold", self.restitution_threshold),
+            ("sleep_linear_threshold", self.sleep_linear_threshold),
+            ("sleep_angular_threshold", self.sleep_angular_threshold),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, &format!("must be finite and not negative, got {v}"));
+            }
+        }
+        for (field, v) in [
+            ("max_linear_speed", self.max_linear_speed),
+            ("max_angular_speed", self.max_angular_speed),
+            ("checks.max_linear_speed", self.checks.max_linear_speed),
+            ("checks.max_angular_speed", self.checks.max_angular_speed),
+        ] {
+            if v.is_nan() || v <= 0.0 {
+                return bad(
+                    field,
+                    &format!("must be positive (infinite allowed), got {v}"),
+                );
+            }
+        }
+        if self.time_to_sleep.is_nan() || self.time_to_sleep < 0.0 {
+            return bad(
+                "time_to_sleep",
+                &format!("must not be negative, got {}", self.time_to_sleep),
+            );
+        }
+        Ok(())
+    }
+
     /// The contact stiffness actually used at step `dt` (Hz): `contact_hertz`, at most a
     /// quarter of the substep rate.
     pub fn effective_contact_hertz(&self, dt: f32) -> f32 {

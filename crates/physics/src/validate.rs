@@ -1,18 +1,89 @@
-//! Checks of the world before a step changes anything: every number finite, every joint
-//! naming two distinct rigid bodies with sane limits, static-only shapes on static bodies.
+//! Checks of the world before a step changes anything (settings in range, every number
+//! finite, every joint naming two distinct rigid bodies with sane limits, static-only shapes
+//! on static bodies), and the optional checks after it ([`StepChecks`]: finite, not at the
+//! speed bounds, nothing zeroed by the solver).
 
 use crate::collider::Collider;
 use crate::components::{BodyKind, ExternalForce, RigidBody, Velocity};
 use crate::error::PhysicsError;
 use crate::joint::{AxisMotion, Joint, JointAxis, Spring};
 use crate::math::Pose;
+use crate::settings::{Settings, StepChecks};
 use crate::shape::Shape;
 
-/// Validates `dt` and the world; the first problem found is returned.
-pub fn validate_world(world: &hecs::World, dt: f32) -> Result<(), PhysicsError> {
+/// The checks after step number `step` (see [`StepChecks`]): `zeroed` is the body whose
+/// velocity the solver found non-finite and zeroed, if any. The first problem is returned.
+pub fn check_after_step(
+    world: &hecs::World,
+    checks: &StepChecks,
+    step: u64,
+    zeroed: Option<hecs::Entity>,
+) -> Result<(), PhysicsError> {
+    let fail = |entity, reason: String| {
+        Err(PhysicsError::StepCheck {
+            step,
+            entity,
+            reason,
+        })
+    };
+    if let Some(entity) = zeroed {
+        // The step's inputs were checked finite, so only the solver can have made this.
+        return fail(
+            entity,
+            "the solver computed a non-finite velocity (zeroed so no NaN reached the world): \
+             a solver blow-up; the bodies' masses, inertias and joint frames are the usual \
+             suspects"
+                .to_owned(),
+        );
+    }
+    for (entity, body, pose, vel) in world
+        .query::<(hecs::Entity, &RigidBody, &Pose, &Velocity)>()
+        .iter()
+    {
+        if !pose.is_finite() {
+            return fail(entity, format!("pose is not finite ({pose:?})"));
+        }
+        if !(vel.linear.is_finite() && vel.angular.is_finite()) {
+            return fail(entity, format!("velocity is not finite ({vel:?})"));
+        }
+        if body.kind != BodyKind::Dynamic {
+            continue;
+        }
+        // 1e-4 below the bound: a clamped speed comes out at the bound within rounding.
+        let v = vel.linear.length();
+        if v >= checks.max_linear_speed * (1.0 - 1e-4) {
+            return fail(
+                entity,
+                format!(
+                    "linear speed {v:.2} m/s reached the bound of {} m/s (StepChecks::max_linear_speed)",
+                    checks.max_linear_speed
+                ),
+            );
+        }
+        let w = vel.angular.length();
+        if w >= checks.max_angular_speed * (1.0 - 1e-4) {
+            return fail(
+                entity,
+                format!(
+                    "angular speed {w:.2} rad/s reached the bound of {} rad/s (StepChecks::max_angular_speed)",
+                    checks.max_angular_speed
+                ),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Validates the settings, `dt` and the world; the first problem found is returned.
+pub fn validate_world(
+    world: &hecs::World,
+    settings: &Settings,
+    dt: f32,
+) -> Result<(), PhysicsError> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(PhysicsError::InvalidTimeStep(dt));
     }
+    settings.validate()?;
     for (entity, t) in world
         .query::<(hecs::Entity, &crate::components::KinematicTarget)>()
         .iter()

@@ -232,3 +232,117 @@ fn good_input_steps() {
     let mut scene = scenes::box_stack(2, 0.5);
     scene.step(1.0 / 60.0).unwrap();
 }
+
+/// Spoils one field of the settings.
+type SpoilSettings = fn(&mut Settings);
+
+#[test]
+fn bad_settings_are_refused() {
+    let spoil: [(&str, SpoilSettings); 7] = [
+        ("gravity", |s| s.gravity.y = f32::NAN),
+        ("substeps", |s| s.substeps = 1_000_000),
+        ("relax_iterations", |s| s.relax_iterations = 100_000),
+        ("contact_hertz", |s| s.contact_hertz = 0.0),
+        ("joint_damping_ratio", |s| {
+            s.joint_damping_ratio = f32::INFINITY
+        }),
+        ("max_linear_speed", |s| s.max_linear_speed = f32::NAN),
+        ("time_to_sleep", |s| s.time_to_sleep = -1.0),
+    ];
+    for (field, f) in spoil {
+        let (mut world, _, _) = world_with_ball();
+        let mut settings = Settings::default();
+        f(&mut settings);
+        let mut ctx = PhysicsContext::new(settings);
+        let before = state_hash(&world);
+        let err = ctx.step(&mut world, 1.0 / 60.0).expect_err(field);
+        assert!(
+            matches!(&err, PhysicsError::InvalidSettings(m) if m.starts_with(field)),
+            "{field}: {err}"
+        );
+        assert_eq!(state_hash(&world), before, "{field}: the world changed");
+    }
+    // Infinite clamps switch them off: allowed.
+    let (mut world, _, _) = world_with_ball();
+    let settings = Settings {
+        max_linear_speed: f32::INFINITY,
+        time_to_sleep: f32::INFINITY,
+        ..Settings::default()
+    };
+    PhysicsContext::new(settings)
+        .step(&mut world, 1.0 / 60.0)
+        .unwrap();
+}
+
+fn checked(enabled: bool) -> Settings {
+    let mut s = Settings::default();
+    s.checks.enabled = enabled;
+    s
+}
+
+/// A body thrown at 300 m/s is clamped by the solver to 100 m/s: the check says so, names
+/// the body, and the world is the same as without the check.
+#[test]
+fn the_check_after_a_step_names_a_body_at_the_speed_bound() {
+    let mut hashes = Vec::new();
+    for enabled in [true, false] {
+        let (mut world, _, ball) = world_with_ball();
+        world.get::<&mut Velocity>(ball).unwrap().linear = Vec3::new(300.0, 0.0, 0.0);
+        let mut ctx = PhysicsContext::new(checked(enabled));
+        let result = ctx.step(&mut world, 1.0 / 60.0);
+        if enabled {
+            match result {
+                Err(PhysicsError::StepCheck {
+                    step,
+                    entity,
+                    reason,
+                }) => {
+                    assert_eq!((step, entity), (0, ball));
+                    assert!(reason.contains("linear speed"), "{reason}");
+                }
+                other => panic!("expected a step check, got {other:?}"),
+            }
+        } else {
+            result.unwrap();
+        }
+        // The step was taken either way: the ball moved at the clamped speed.
+        let v = world.get::<&Velocity>(ball).unwrap().linear.length();
+        assert!((v - 100.0).abs() < 0.01, "speed {v}");
+        hashes.push(state_hash(&world));
+    }
+    assert_eq!(hashes[0], hashes[1], "the checks changed the simulation");
+}
+
+/// A force whose acceleration overflows f32 (finite force, light body) makes an infinite
+/// velocity inside the solver: it is zeroed there (no NaN reaches the world) and reported.
+#[test]
+fn a_non_finite_velocity_inside_the_solver_is_contained_and_named() {
+    for enabled in [true, false] {
+        let (mut world, _, ball) = world_with_ball();
+        world
+            .insert_one(
+                ball,
+                ExternalForce {
+                    force: Vec3::new(0.0, 3.0e38, 0.0),
+                    torque: Vec3::ZERO,
+                },
+            )
+            .unwrap();
+        let mut ctx = PhysicsContext::new(checked(enabled));
+        let result = ctx.step(&mut world, 1.0 / 60.0);
+        if enabled {
+            match result {
+                Err(PhysicsError::StepCheck { entity, reason, .. }) => {
+                    assert_eq!(entity, ball);
+                    assert!(reason.contains("non-finite velocity"), "{reason}");
+                }
+                other => panic!("expected a step check, got {other:?}"),
+            }
+        } else {
+            assert_eq!(result.unwrap().zeroed_velocity, Some(ball));
+        }
+        let pose = *world.get::<&Pose>(ball).unwrap();
+        let vel = *world.get::<&Velocity>(ball).unwrap();
+        assert!(pose.is_finite() && vel.linear.is_finite() && vel.angular.is_finite());
+    }
+}

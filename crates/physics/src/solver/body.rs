@@ -73,54 +73,69 @@ pub struct BodyIntegration {
     pub dynamic: bool,
 }
 
-/// Integrate velocities over one substep `h`: forces, gravity and damping.
+/// Integrate velocities over one substep `h`: forces, gravity and damping. Returns the first
+/// body whose velocity came out non-finite (and was zeroed), if any.
 pub fn integrate_velocities(
     bodies: &mut [SolverBody],
     integration: &[BodyIntegration],
     h: f32,
     max_linear: f32,
     max_angular: f32,
-) {
-    for (b, k) in bodies.iter_mut().zip(integration) {
+) -> Option<usize> {
+    let mut first_bad = None;
+    for (i, (b, k)) in bodies.iter_mut().zip(integration).enumerate() {
         if !k.dynamic {
             continue;
         }
         // Implicit damping: unconditionally stable whatever the coefficient.
         let v = (b.linear_velocity + h * k.linear_acceleration) / (1.0 + h * k.linear_damping);
         let w = (b.angular_velocity + h * k.angular_acceleration) / (1.0 + h * k.angular_damping);
-        b.linear_velocity = clamp_speed(v, max_linear);
-        b.angular_velocity = clamp_speed(w, max_angular);
+        let mut bad = false;
+        b.linear_velocity = clamp_speed(v, max_linear, &mut bad);
+        b.angular_velocity = clamp_speed(w, max_angular, &mut bad);
+        if bad {
+            first_bad = first_bad.or(Some(i));
+        }
     }
+    first_bad
 }
 
-/// Clamps a velocity to `max` (and a non-finite one, which only a solver blow-up can make,
-/// to zero, so no NaN ever reaches a pose).
+/// Clamps a velocity to `max`. A non-finite one, which only a solver blow-up can make (the
+/// step's inputs are checked finite), becomes zero, so no NaN ever reaches a pose, and sets
+/// `bad`, so the step can say which body it was.
 #[inline(always)]
-pub(crate) fn clamp_speed(v: Vec3, max: f32) -> Vec3 {
+pub(crate) fn clamp_speed(v: Vec3, max: f32, bad: &mut bool) -> Vec3 {
     let len2 = v.length_squared();
     if len2 <= max * max {
         v
     } else if len2.is_finite() {
         v * (max / len2.sqrt())
     } else {
+        *bad = true;
         Vec3::ZERO
     }
 }
 
 /// Integrate positions over one substep `h`; velocities are clamped to the sanity bounds first.
+/// Returns the first body whose velocity was non-finite (and was zeroed), if any.
 pub fn integrate_positions(
     bodies: &mut [SolverBody],
     integration: &[BodyIntegration],
     h: f32,
     max_linear: f32,
     max_angular: f32,
-) {
-    for (b, k) in bodies.iter_mut().zip(integration) {
+) -> Option<usize> {
+    let mut first_bad = None;
+    for (i, (b, k)) in bodies.iter_mut().zip(integration).enumerate() {
         if !k.moves {
             continue;
         }
-        b.linear_velocity = clamp_speed(b.linear_velocity, max_linear);
-        b.angular_velocity = clamp_speed(b.angular_velocity, max_angular);
+        let mut bad = false;
+        b.linear_velocity = clamp_speed(b.linear_velocity, max_linear, &mut bad);
+        b.angular_velocity = clamp_speed(b.angular_velocity, max_angular, &mut bad);
+        if bad {
+            first_bad = first_bad.or(Some(i));
+        }
         b.delta_position += h * b.linear_velocity;
         let w = b.angular_velocity;
         let q = b.rotation;
@@ -133,4 +148,5 @@ pub fn integrate_positions(
         )
         .normalize();
     }
+    first_bad
 }

@@ -303,7 +303,9 @@ impl SolverGroups {
     }
 
     /// Solves every group (in parallel when `parallel` is set and the work is worth it), then
-    /// writes the bodies back and gives the constraints their global body ids again.
+    /// writes the bodies back and gives the constraints their global body ids again. Returns
+    /// the global id of the first body (in group order) whose velocity the solver found
+    /// non-finite and zeroed, if any.
     pub(crate) fn solve(
         &mut self,
         bodies: &mut [SolverBody],
@@ -311,8 +313,8 @@ impl SolverGroups {
         contacts: &mut [ContactConstraint],
         params: &SolveParams<'_>,
         parallel: bool,
-    ) {
-        solve_range(
+    ) -> Option<u32> {
+        let first_bad = solve_range(
             &self.groups,
             &mut self.bodies,
             &self.integration,
@@ -335,11 +337,13 @@ impl SolverGroups {
             c.body_a = a;
             c.body_b = b;
         }
+        first_bad.map(|local| self.body_ids[local])
     }
 }
 
 /// Solves `groups`, whose arrays start at `offset` (bodies, joints, contacts) in the
-/// whole-step arrays; splits the work in two halves by cost and hands one to rayon.
+/// whole-step arrays; splits the work in two halves by cost and hands one to rayon. Returns
+/// the first body (index into `bodies`, in group order) found non-finite, whatever the split.
 #[allow(clippy::too_many_arguments)]
 fn solve_range(
     groups: &[Group],
@@ -350,7 +354,7 @@ fn solve_range(
     offset: (u32, u32, u32),
     params: &SolveParams<'_>,
     parallel: bool,
-) {
+) -> Option<usize> {
     let total: u64 = groups.iter().map(|g| g.cost).sum();
     if groups.len() > 1 && parallel && total >= MIN_PARALLEL_COST {
         // The first group at which the running cost reaches half the total starts the right
@@ -375,7 +379,7 @@ fn solve_range(
         let (joints_l, joints_r) = joints.split_at_mut(j);
         let (contacts_l, contacts_r) = contacts.split_at_mut(c);
         let right_offset = (split.bodies.0, split.joints.0, split.contacts.0);
-        rayon::join(
+        let (left, right) = rayon::join(
             || {
                 solve_range(
                     &groups[..mid],
@@ -401,8 +405,9 @@ fn solve_range(
                 )
             },
         );
-        return;
+        return left.or(right.map(|i| i + b));
     }
+    let mut first_bad = None;
     for g in groups {
         let (b0, b1) = (
             (g.bodies.0 - offset.0) as usize,
@@ -416,7 +421,7 @@ fn solve_range(
             (g.contacts.0 - offset.2) as usize,
             (g.contacts.1 - offset.2) as usize,
         );
-        super::solve(
+        let bad = super::solve(
             &mut bodies[b0..b1],
             &integration[b0..b1],
             &mut joints[j0..j1],
@@ -427,7 +432,9 @@ fn solve_range(
             params.substeps,
             params.h,
         );
+        first_bad = first_bad.or(bad.map(|i| i + b0));
     }
+    first_bad
 }
 
 /// Stable counting sort of items by `group` (< `groups`): appends the `groups + 1` range

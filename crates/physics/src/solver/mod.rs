@@ -23,7 +23,9 @@ pub use softness::Softness;
 use crate::settings::Settings;
 use body::{BodyIntegration, integrate_positions, integrate_velocities};
 
-/// Runs the substeps and restitution over prepared constraints.
+/// Runs the substeps and restitution over prepared constraints. Returns the first body (by
+/// index into `bodies`) whose velocity came out non-finite at some point and was zeroed by
+/// the speed clamp: contained, but a sign of a solver blow-up that the step reports.
 #[allow(clippy::too_many_arguments)]
 pub fn solve(
     bodies: &mut [SolverBody],
@@ -35,15 +37,17 @@ pub fn solve(
     joint_params: &JointParams,
     substeps: u32,
     h: f32,
-) {
+) -> Option<usize> {
+    let mut first_bad = None;
     for substep in 0..substeps {
-        integrate_velocities(
+        let bad = integrate_velocities(
             bodies,
             integration,
             h,
             settings.max_linear_speed,
             settings.max_angular_speed,
         );
+        first_bad = first_bad.or(bad);
         // Joint geometry is evaluated once per position state: by the first relax iteration
         // after positions moved, or here at the first substep (or when there is no relax).
         let refresh = substep == 0 || settings.relax_iterations == 0;
@@ -64,13 +68,14 @@ pub fn solve(
                 c.solve(bodies, contact_params, true, refresh && it == 0);
             }
         }
-        integrate_positions(
+        let bad = integrate_positions(
             bodies,
             integration,
             h,
             settings.max_linear_speed,
             settings.max_angular_speed,
         );
+        first_bad = first_bad.or(bad);
         for it in 0..settings.relax_iterations {
             for j in joints.iter_mut() {
                 j.solve(bodies, joint_params, false, it == 0, it == 0);
@@ -87,10 +92,17 @@ pub fn solve(
         c.apply_restitution(bodies, settings.restitution_threshold);
     }
     // What leaves the step is bounded too (restitution and the last relax act after the clamp).
-    for (b, k) in bodies.iter_mut().zip(integration) {
+    for (i, (b, k)) in bodies.iter_mut().zip(integration).enumerate() {
         if k.moves {
-            b.linear_velocity = body::clamp_speed(b.linear_velocity, settings.max_linear_speed);
-            b.angular_velocity = body::clamp_speed(b.angular_velocity, settings.max_angular_speed);
+            let mut bad = false;
+            b.linear_velocity =
+                body::clamp_speed(b.linear_velocity, settings.max_linear_speed, &mut bad);
+            b.angular_velocity =
+                body::clamp_speed(b.angular_velocity, settings.max_angular_speed, &mut bad);
+            if bad {
+                first_bad = first_bad.or(Some(i));
+            }
         }
     }
+    first_bad
 }
