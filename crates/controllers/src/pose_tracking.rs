@@ -56,13 +56,17 @@ fn rotation_of(m: &glam::Mat4) -> Quat {
     r.normalize()
 }
 
+/// Most part rotations a [`JointClip`] holds (samples times parts): 4 Mi quaternions, 64 MiB.
+pub const MAX_CLIP_SAMPLES: usize = 1 << 22;
+
 impl JointClip {
     /// Resamples animation `clip` of `model` (the model `settings` were built from) at
     /// `rate_hz`.
     ///
     /// Errors ([`ControllerError::InvalidConfig`]): no animation of that name, a rate that is not
     /// finite and positive, a skeleton that does not match the settings, a pose that is not
-    /// finite.
+    /// finite, a clip that would take more than [`MAX_CLIP_SAMPLES`] samples of every part
+    /// (64 MiB of rotations: at 60 Hz, about 45 minutes of a 19-part humanoid).
     pub fn from_model(
         model: &SkinnedModel,
         settings: &RagdollSettings,
@@ -84,8 +88,18 @@ impl JointClip {
             )));
         }
         let duration = model.animations[index].duration.max(0.0);
-        // At least two samples, so that a velocity can be taken from them.
-        let samples = ((duration * rate_hz).ceil() as usize + 1).max(2);
+        // At least two samples, so that a velocity can be taken from them. A clip is refused
+        // before its samples are allocated: its duration comes from the file's key times.
+        let samples_f = (duration * rate_hz).ceil() + 1.0;
+        let budget = MAX_CLIP_SAMPLES / settings.parts.len().max(1);
+        if samples_f.is_nan() || samples_f > budget as f32 {
+            return Err(ControllerError::config(format!(
+                "clip '{clip}' lasts {duration} s: {samples_f} samples at {rate_hz} Hz of {} parts \
+                 exceed the pose tracker's {MAX_CLIP_SAMPLES} part samples",
+                settings.parts.len()
+            )));
+        }
+        let samples = (samples_f as usize).max(2);
         let mut body_rotations = Vec::with_capacity(samples);
         for k in 0..samples {
             let t = (k as f32 / rate_hz).min(duration);

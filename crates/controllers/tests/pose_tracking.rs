@@ -307,6 +307,20 @@ fn bad_input_is_refused() {
     let mut p = params();
     p.strength.insert("forearm".into(), f32::NAN);
     assert!(config(p));
+    // A clip whose last key lies far in the future (its duration comes from the file) is
+    // refused before its samples are allocated, not resampled into memory exhaustion.
+    let mut long = model.clone();
+    let clip = long.animations[0].name.clone();
+    long.animations[0].duration = 1.0e9;
+    match marionette_controllers::JointClip::from_model(&long, &settings, &clip, 60.0) {
+        Err(ControllerError::InvalidConfig(m)) => assert!(m.contains("lasts"), "{m}"),
+        other => panic!(
+            "a 1e9 s clip was not refused: {:?}",
+            other.map(|c| c.duration)
+        ),
+    }
+    long.animations[0].duration = f32::INFINITY;
+    assert!(marionette_controllers::JointClip::from_model(&long, &settings, &clip, 60.0).is_err());
     let mut p = params();
     p.strength.insert("hand".into(), -1.0);
     assert!(config(p));

@@ -62,7 +62,7 @@ use marionette_physics::{ConvexHull, Pose, Shape};
 use serde::{Deserialize, Serialize};
 
 use crate::error::RigError;
-use crate::model::SkinnedModel;
+use crate::model::{MAX_BONES, MAX_VERTICES, SkinnedModel};
 use crate::settings::{
     Frame, JointLimits, JointSettings, PartSettings, PartShape, RagdollSettings,
 };
@@ -1032,6 +1032,8 @@ fn validate_model(model: &SkinnedModel) -> Result<(), RigError> {
     if bones.is_empty() {
         return bad("the skeleton has no bones".into());
     }
+    RigError::check_size(source, "bones", bones.len(), MAX_BONES)?;
+    RigError::check_size(source, "vertices", mesh.positions.len(), MAX_VERTICES)?;
     if mesh.positions.is_empty() {
         return bad("the skinned mesh has no vertices".into());
     }

@@ -47,6 +47,19 @@ pub enum RigError {
         /// What is wrong, and where (line, bone, field).
         message: String,
     },
+    /// The model is larger than the rig accepts (see [`MAX_BONES`](crate::model::MAX_BONES)
+    /// and [`MAX_VERTICES`](crate::model::MAX_VERTICES)): refused before the work starts.
+    #[error("{path}: {count} {what} is more than the {limit} the rig accepts")]
+    TooLarge {
+        /// The file (or the model's name when it came from memory).
+        path: PathBuf,
+        /// What there is too much of ("bones", "vertices", ...).
+        what: &'static str,
+        /// How many there are.
+        count: usize,
+        /// The limit.
+        limit: usize,
+    },
     /// The file could not be written.
     #[error("{path}: cannot write: {source}")]
     Write {
@@ -134,6 +147,25 @@ pub enum ExportProblem {
 }
 
 impl RigError {
+    /// A [`RigError::TooLarge`] unless `count <= limit`.
+    pub(crate) fn check_size(
+        path: impl Into<PathBuf>,
+        what: &'static str,
+        count: usize,
+        limit: usize,
+    ) -> Result<(), RigError> {
+        if count <= limit {
+            Ok(())
+        } else {
+            Err(RigError::TooLarge {
+                path: path.into(),
+                what,
+                count,
+                limit,
+            })
+        }
+    }
+
     /// An [`RigError::InvalidModel`] for `path`.
     pub fn model(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         RigError::InvalidModel {

@@ -79,7 +79,8 @@ use gltf::mesh::{Mode, Semantic};
 
 use crate::error::RigError;
 use crate::model::{
-    Animation, Bone, BoneTrack, MAX_INFLUENCES, Skeleton, SkinnedMesh, SkinnedModel,
+    Animation, Bone, BoneTrack, MAX_BONES, MAX_INFLUENCES, MAX_VERTICES, Skeleton, SkinnedMesh,
+    SkinnedModel,
 };
 use crate::rigid::{Rigid, nearest_rotation};
 
@@ -748,6 +749,7 @@ impl Loader<'_> {
     }
 
     fn joints(&self, skin: &gltf::Skin, hierarchy: &Hierarchy) -> Result<Joints, RigError> {
+        RigError::check_size(&self.path, "bones", skin.joints().len(), MAX_BONES)?;
         let nodes: Vec<usize> = skin.joints().map(|n| n.index()).collect();
         let label = Self::skin_label(skin);
         if nodes.is_empty() {
@@ -1010,6 +1012,13 @@ impl Loader<'_> {
                 let positions_acc = primitive
                     .get(&Semantic::Positions)
                     .ok_or_else(|| self.err(format!("{label} has no POSITION")))?;
+                // Before the read: the count is the file's claim, the limit is ours.
+                RigError::check_size(
+                    &self.path,
+                    "vertices",
+                    base.saturating_add(positions_acc.count()),
+                    MAX_VERTICES,
+                )?;
                 let raw = self.read(
                     &positions_acc,
                     &format!("{label}: POSITION"),

@@ -53,6 +53,21 @@ impl Skeleton {
 /// Maximum bone influences kept per vertex.
 pub const MAX_INFLUENCES: usize = 8;
 
+/// Most bones a model may have. Loaders and [`build_ragdoll`](crate::build::build_ragdoll)
+/// refuse more with [`RigError::TooLarge`](crate::RigError::TooLarge) before doing the work.
+/// Building scales linearly (about 1.7 ms a bone on a 2-core machine): a model at both this
+/// and [`MAX_VERTICES`] builds in about 7 s and 0.4 GB, measured with a synthetic model
+/// (`crates/rig/tests/resource_limits.rs` checks the refusals and a model at the limits).
+pub const MAX_BONES: usize = 1024;
+
+/// Most skinned-mesh vertices a model may have (4 Mi); see [`MAX_BONES`].
+pub const MAX_VERTICES: usize = 1 << 22;
+
+/// Most vertex-to-bone distance tests the OBJ loader's nearest-bone binding may make
+/// (vertices x bones, 2^28, about 3 s): beyond it the model is refused, since a skin with
+/// weights (glTF) binds in linear time.
+pub const MAX_OBJ_BINDINGS: usize = 1 << 28;
+
 /// A skinned triangle mesh in the bind pose.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SkinnedMesh {

@@ -51,7 +51,10 @@ use glam::{Mat4, Quat, Vec3};
 use marionette_physics::{PhysicsError, TriMesh};
 
 use crate::error::RigError;
-use crate::model::{Bone, MAX_INFLUENCES, Skeleton, SkinnedMesh, SkinnedModel};
+use crate::model::{
+    Bone, MAX_BONES, MAX_INFLUENCES, MAX_OBJ_BINDINGS, MAX_VERTICES, Skeleton, SkinnedMesh,
+    SkinnedModel,
+};
 
 /// What to load from an OBJ file for a skinned model.
 #[derive(Clone, Debug, PartialEq)]
@@ -143,6 +146,8 @@ fn parse_skeleton(text: &str, path: &Path) -> Result<(Skeleton, Vec<Vec3>), RigE
                 })?;
         }
         let name = fields[0].to_string();
+        // Before the bone is kept: the name checks below are linear in the bones so far.
+        RigError::check_size(path, "bones", lines.len() + 1, MAX_BONES)?;
         if let Some(first) = lines.iter().find(|b| b.name == name) {
             return Err(err(
                 line,
@@ -497,6 +502,14 @@ fn bind_obj_skin(
             "the chosen mesh has no triangles",
         ));
     }
+    RigError::check_size(obj_path, "bones", skeleton.bones.len(), MAX_BONES)?;
+    RigError::check_size(obj_path, "vertices", positions.len(), MAX_VERTICES)?;
+    RigError::check_size(
+        obj_path,
+        "vertex-to-bone distance tests (vertices x bones, nearest-bone binding)",
+        positions.len() * skeleton.bones.len(),
+        MAX_OBJ_BINDINGS,
+    )?;
     let segments: Vec<(Vec3, Vec3)> = skeleton
         .bones
         .iter()
