@@ -11,7 +11,11 @@
 //!   would see only the upper arm's inertia and be capped by the solver far below what
 //!   swings a whole arm), to point along the fall direction `reach_down_deg` below the
 //!   horizontal; the elbows are held slightly bent (`elbow_flex_deg`) so the arms give on
-//!   impact instead of locking.
+//!   impact instead of locking. Only the swing across the bone is driven and damped (the
+//!   arm's spin about its bone has a fiftieth of that inertia), the torque is applied across
+//!   the clavicle too (its reaction lands on the trunk, not on the light clavicle), and an arm
+//!   that touches the ground posts: it is held in the direction it touched in rather than
+//!   pressed on towards the reach.
 //! - **Head**: the neck and head joints are held at their posture at activation (a frequency
 //!   drive of `head_hertz`), which keeps the head from whipping into the ground.
 //! - **Succeeds** once the body lies on the ground (a body other than a foot touching it and
@@ -91,6 +95,13 @@ impl ProtectiveFallParams {
 struct Arm {
     shoulder: usize,
     elbow: Option<usize>,
+    /// The joint above the shoulder (the clavicle's, to the chest), if any: the shoulder's
+    /// torque is applied across it too, so its reaction lands on the heavy trunk rather than
+    /// on the light clavicle.
+    clavicle: Option<usize>,
+    /// The upper arm's direction (world) when the arm first touched the ground: from then on
+    /// the arm is held there, posted, instead of reaching on.
+    posted: Option<Vec3>,
 }
 
 /// Reaches with the arms into a fall; see the module documentation.
@@ -225,7 +236,14 @@ impl Controller for ProtectiveFallController {
                     c.joint_parts[k].0 == c.joint_parts[j].1
                         && c.part_names[c.joint_parts[k].1].starts_with("forearm")
                 });
-                self.arms.push(Arm { shoulder: j, elbow });
+                let clavicle =
+                    (0..c.joints.len()).find(|&k| c.joint_parts[k].1 == c.joint_parts[j].0);
+                self.arms.push(Arm {
+                    shoulder: j,
+                    elbow,
+                    clavicle,
+                    posted: None,
+                });
             } else if child == "neck" || child == "head" {
                 let relative = s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative);
                 self.head.push((j, relative));
@@ -246,7 +264,7 @@ impl Controller for ProtectiveFallController {
         let down = p.reach_down_deg.to_radians();
         let reach = (Vec3::new(dir.x, 0.0, dir.y) * down.cos() - Vec3::Y * down.sin()).normalize();
         let w = std::f32::consts::TAU * p.arm_hertz;
-        for &arm in &self.arms {
+        for arm in &mut self.arms {
             let (parent, upper) = c.joint_parts[arm.shoulder];
             let Some(elbow_joint) = arm.elbow else {
                 continue;
@@ -255,18 +273,34 @@ impl Controller for ProtectiveFallController {
                 .ok_or_else(|| ControllerError::MissingEntity("shoulder".into()))?;
             let elbow = anchor(ctx.world(), c.joints[elbow_joint])
                 .ok_or_else(|| ControllerError::MissingEntity("elbow".into()))?;
-            // Turn the upper arm so that its bone points along `reach`.
             let bone = (elbow - shoulder).normalize_or_zero();
-            let turn = Quat::from_rotation_arc(bone, reach);
-            let error = turn.to_scaled_axis();
             let sub = &c.child_subtree[arm.shoulder];
+            // Once the arm touches the ground it posts: held where it touched, so that it
+            // carries the trunk down instead of pressing on towards `reach` (which pressed a
+            // light hand between the ground and the shoulder's torque: chatter).
+            if arm.posted.is_none() && sub.iter().any(|part| s.non_foot_contacts.contains(part)) {
+                arm.posted = Some(bone);
+            }
+            // Turn the upper arm so that its bone points along `reach` (or where it posted).
+            let turn = Quat::from_rotation_arc(bone, arm.posted.unwrap_or(reach));
+            let error = turn.to_scaled_axis();
             let (m, com) = s.mass_and_com(c, sub);
             let inertia = m * (com - shoulder).length_squared().max(0.02 * 0.02);
-            let rate = s.body_velocities[upper].angular - s.body_velocities[parent].angular;
+            // Only the swing across the bone is driven (and damped): `inertia` is the arm's
+            // swing inertia, and damping its spin about the bone with it — 50 times what
+            // that spin's inertia is — made the explicit damping overshoot, frame after frame,
+            // until the solver's speed clamp held the hand at 100 rad/s.
+            let relative = s.body_velocities[upper].angular - s.body_velocities[parent].angular;
+            let rate = relative - bone * relative.dot(bone);
             let hold = -(com - shoulder).cross(gravity * m);
             let torque = inertia * (w * w * error - 2.0 * w * rate) + hold;
             let cap = human_torque_cap(&c.part_names[upper]);
-            ctx.add_joint_torque(arm.shoulder, torque.clamp_length_max(cap))?;
+            let torque = torque.clamp_length_max(cap);
+            ctx.add_joint_torque(arm.shoulder, torque)?;
+            if let Some(k) = arm.clavicle {
+                // The clavicle gets +torque and -torque (net zero), the trunk the reaction.
+                ctx.add_joint_torque(k, torque)?;
+            }
             // The elbow slightly bent: flexion is the joint frame's negative swing Y (the rig's
             // convention for a hinge about the frame's Y), straight at the bind pose.
             let flex = Quat::from_rotation_y(-p.elbow_flex_deg.to_radians());

@@ -104,7 +104,8 @@ pub struct SupervisorConfig {
     pub max_switches: usize,
     /// Hand-over blend (s): after a switch the old controller's drives and last torques,
     /// held by the supervisor, fade linearly to nothing over this time, so the body does not
-    /// go from held to limp in one frame; 0 switches hard.
+    /// go from held to limp in one frame; 0 switches hard. A replayed torque also gives
+    /// nothing to a body already turning its way at [`BLEND_MAX_SPIN`] (see there).
     pub blend_s: f32,
 }
 
@@ -172,6 +173,14 @@ pub fn max_in_window(times: &[f32], window: f32) -> usize {
     }
     best
 }
+
+/// How fast a body may already turn along a torque the hand-over blend replays before the
+/// replay gives it nothing (rad/s; linear in between): the replayed torque is feedback
+/// computed for the state of its frame, and replayed open loop it went on accelerating a limb
+/// that had since lost its contact (a hand whipped to the solver's 100 rad/s bound after a
+/// protective fall handed over). The fall-off is Hill's force-velocity relation, with a
+/// maximum shortening speed of the order of a human joint's fastest (10-20 rad/s).
+pub const BLEND_MAX_SPIN: f32 = 10.0;
 
 /// The old controller's drives and last torques, fading out under the supervisor.
 #[derive(Clone)]
@@ -821,6 +830,10 @@ impl Supervisor {
         }
         if s > 0.0 {
             for &(e, force, torque) in &blend.forces {
+                let spin = world.get::<&Velocity>(e).map_or(0.0, |v| {
+                    v.angular.dot(torque.normalize_or_zero()) * self.time_scale
+                });
+                let torque = torque * (1.0 - spin / BLEND_MAX_SPIN).clamp(0.0, 1.0);
                 crate::controller::add_external_force(world, e, force * s, torque * s)
                     .map_err(|_| ControllerError::MissingEntity("a blended body".into()))?;
             }

@@ -44,6 +44,11 @@ pub fn humanoid_properties_path() -> PathBuf {
 /// since a foot of 1.1 kg carries the body through contact and joint rows whose stiffness
 /// follows its own inertia. Measured with the balance controller on 8 substeps: the feet of a
 /// quiet stance crept 5 mm/s and twisted 2 degrees in 20 s as built, 1 mm/s with a factor 4.
+///
+/// The hands' moments of inertia are scaled by [`HAND_INERTIA_SCALE`] for the same reason: a
+/// 0.39 kg hand pressed between the ground and the arm in a fall chattered up to the solver's
+/// 100 rad/s speed bound (found by the step checks in ten seeded protective falls; with the
+/// factor the fastest part of those falls turns at 82 rad/s, the unprotected ones at 60).
 pub fn humanoid_properties() -> PropertiesFile {
     let mut p = PropertiesFile::default();
     p.header.push(
@@ -52,8 +57,13 @@ pub fn humanoid_properties() -> PropertiesFile {
     p.header.push(
         "of inertia are raised 4x (solver conditioning: a light body carrying the whole".to_owned(),
     );
+    p.header.push(
+        "body sinks, rocks and creeps in a sequential-impulse solver). The hands'".to_owned(),
+    );
     p.header
-        .push("body sinks, rocks and creeps in a sequential-impulse solver).".to_owned());
+        .push("are raised 4x too: a light hand pressed between the ground and the arm".to_owned());
+    p.header
+        .push("chattered up to the solver's speed bound in falls.".to_owned());
     p.target_mass_kg = Some(HUMANOID_MASS_KG);
     for foot in ["foot_l", "foot_r"] {
         let overrides = crate::build::BoneProperties {
@@ -63,8 +73,20 @@ pub fn humanoid_properties() -> PropertiesFile {
         p.set(foot, overrides)
             .expect("a positive inertia scale is a valid override");
     }
+    for hand in ["hand_l", "hand_r"] {
+        let overrides = crate::build::BoneProperties {
+            inertia_scale: Some(HAND_INERTIA_SCALE),
+            ..Default::default()
+        };
+        p.set(hand, overrides)
+            .expect("a positive inertia scale is a valid override");
+    }
     p
 }
+
+/// The factor on the shipped humanoid's hands' moments of inertia (see
+/// [`humanoid_properties`]).
+pub const HAND_INERTIA_SCALE: f32 = 4.0;
 
 /// The factor on the shipped humanoid's feet's moments of inertia (see
 /// [`humanoid_properties`]).
