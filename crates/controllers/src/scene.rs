@@ -412,7 +412,12 @@ impl SceneFile {
         type ModelKey = (String, Option<PathBuf>, Option<PathBuf>);
         let mut loaded: Vec<(ModelKey, (marionette_rig::SkinnedModel, RagdollSettings))> =
             Vec::new();
-        let mut sim = Simulation::new(self.physics.settings(), self.dt)?;
+        let settings = self.physics.settings();
+        // Refused here, where the file can be named, rather than at the first step.
+        settings
+            .validate()
+            .map_err(|e| ControllerError::config(format!("[physics]: {e}")))?;
+        let mut sim = Simulation::new(settings, self.dt)?;
         let floor_y = self.floor.as_ref().map_or(0.0, |f| f.height);
         if let Some(f) = &self.floor {
             sim.world.spawn((
@@ -422,8 +427,27 @@ impl SceneFile {
                 Collider::new(Shape::plane(Vec3::Y)).with_friction(f.friction),
             ));
         }
+        if let Some(f) = &self.floor
+            && !(f.height.is_finite() && f.friction.is_finite() && f.friction >= 0.0)
+        {
+            return Err(ControllerError::config(format!(
+                "floor: height {} and friction {} must be finite (friction >= 0)",
+                f.height, f.friction
+            )));
+        }
         for (i, s) in self.scenery.iter().enumerate() {
             let shape = self.scenery_shape(i, s)?;
+            let numbers = s.position.iter().chain(&s.rotation_deg);
+            if !(numbers.copied().all(f32::is_finite)
+                && s.friction.is_finite()
+                && s.friction >= 0.0)
+            {
+                return Err(ControllerError::config(format!(
+                    "scenery {i} ({}): position {:?}, rotation {:?} deg and friction {} must be \
+                     finite (friction >= 0)",
+                    s.shape, s.position, s.rotation_deg, s.friction
+                )));
+            }
             let r = s.rotation_deg.map(f32::to_radians);
             let rotation = Quat::from_euler(glam::EulerRot::ZYX, r[2], r[1], r[0]);
             sim.world.spawn((

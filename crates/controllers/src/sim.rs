@@ -22,6 +22,11 @@ use crate::supervisor::{Bid, Supervisor, run_supervisors};
 /// The frame time step of simulations built here (s): 60 Hz.
 pub const DEFAULT_DT: f32 = 1.0 / 60.0;
 
+/// The longest frame a [`Simulation`] takes (s): controllers sense and act once a frame, and
+/// a frame longer than a tenth of a second is a slide show, not a control loop (typically a
+/// time in milliseconds given as seconds).
+pub const MAX_FRAME_DT: f32 = 0.1;
+
 /// Physics settings for articulated characters: the defaults with 12 substeps.
 ///
 /// A standing character puts its whole weight through two light feet, and the soft rows of
@@ -198,9 +203,9 @@ pub struct SimulationSnapshot {
 impl Simulation {
     /// An empty simulation with `settings` and frame step `dt`.
     pub fn new(settings: Settings, dt: f32) -> Result<Simulation, ControllerError> {
-        if !(dt.is_finite() && dt > 0.0) {
+        if !(dt.is_finite() && dt > 0.0 && dt <= MAX_FRAME_DT) {
             return Err(ControllerError::config(format!(
-                "the frame time step must be finite and positive, got {dt}"
+                "the frame time step must be finite, positive and at most {MAX_FRAME_DT} s, got {dt}"
             )));
         }
         Ok(Simulation {

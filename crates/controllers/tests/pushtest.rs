@@ -193,4 +193,26 @@ fn bad_scene_files_are_clear_errors() {
     assert!(e.contains("com_herz"), "{e}");
     let e = build("dt = -1.0\n").unwrap();
     assert!(e.contains("time step"), "{e}");
+    // Non-finite and absurd numbers (TOML writes nan and inf) are refused at build, named.
+    for (text, expected) in [
+        ("dt = 16.7\n", "at most 0.1 s"),
+        ("[physics]\nsubsteps = 100000\n", "substeps"),
+        ("[physics]\njoint_hertz = nan\n", "joint_hertz"),
+        ("[floor]\nheight = nan\n", "floor"),
+        (
+            "[[scenery]]\nshape = \"box\"\nhalf_extents = [1.0, 1.0, 1.0]\nposition = [0.0, nan, 0.0]\n",
+            "scenery 0",
+        ),
+        (
+            "[[character]]\nmodel = \"humanoid\"\nposition = [inf, 0.0]\n",
+            "placement",
+        ),
+        (
+            "[[character]]\nmodel = \"humanoid\"\ngravity_scale = nan\n",
+            "gravity scale",
+        ),
+    ] {
+        let e = build(text).unwrap_or_else(|| panic!("{text} was accepted"));
+        assert!(e.contains(expected), "{text}: {e}");
+    }
 }

@@ -12,6 +12,16 @@ use crate::error::PhysicsError;
 use crate::math::{Pose, symmetric_eigen};
 use crate::shape::MassProperties;
 
+/// The lightest dynamic body (kg): a milligram. A sanity bound, not a precision limit: a
+/// lighter body is a unit mistake (grams given as kilograms scaled twice, say), and beside
+/// the kilogram bodies of a character its rows would be conditioned beyond what a
+/// sequential-impulse solver resolves.
+pub const MIN_MASS: f32 = 1.0e-6;
+
+/// The heaviest dynamic body (kg): a million tonnes; likewise a sanity bound (a target mass
+/// of 1e30 kg is a typo) that keeps impulses and energies far inside single precision.
+pub const MAX_MASS: f32 = 1.0e9;
+
 /// How a body moves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum BodyKind {
@@ -158,7 +168,7 @@ impl RigidBody {
 
     /// Sets mass properties in place; on error nothing changes.
     pub fn set_mass_properties(&mut self, mp: MassProperties) -> Result<(), PhysicsError> {
-        if !(mp.mass.is_finite() && mp.mass > 0.0) || mp.mass > 1.0e9 {
+        if !(mp.mass >= MIN_MASS && mp.mass <= MAX_MASS) {
             return Err(PhysicsError::InvalidMass(mp.mass));
         }
         if !mp.local_com.is_finite() {

@@ -20,8 +20,9 @@ pub enum PhysicsError {
         /// The entity it belongs to.
         entity: hecs::Entity,
     },
-    /// A mass that is zero, negative, or not finite.
-    #[error("invalid mass {0} kg: it must be finite and positive")]
+    /// A mass outside [`MIN_MASS`](crate::components::MIN_MASS) ..=
+    /// [`MAX_MASS`](crate::components::MAX_MASS) (zero, negative, not finite, or absurd).
+    #[error("invalid mass {0} kg: it must be between 1e-6 and 1e9 kg")]
     InvalidMass(f32),
     /// Inertia with a zero, negative or non-finite principal moment.
     #[error("invalid inertia {0:?} kg m^2: principal moments must be finite and positive")]

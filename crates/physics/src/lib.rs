@@ -33,7 +33,9 @@ pub mod solver;
 pub mod validate;
 
 pub use collider::{Collider, CollisionFilter};
-pub use components::{BodyKind, ExternalForce, KinematicTarget, RigidBody, SleepState, Velocity};
+pub use components::{
+    BodyKind, ExternalForce, KinematicTarget, MAX_MASS, MIN_MASS, RigidBody, SleepState, Velocity,
+};
 pub use context::{Contact, PhysicsContext, PointImpulse, StageTimings, StepStats};
 pub use error::PhysicsError;
 pub use events::PhysicsEvent;

@@ -94,7 +94,7 @@ fn non_finite_pose_velocity_force_torque() {
 #[test]
 fn bad_masses_and_inertias() {
     let unit = Shape::sphere(0.1).mass_properties(1000.0).unwrap();
-    for mass in [0.0, -1.0, f32::NAN, f32::INFINITY, 1.0e12] {
+    for mass in [0.0, -1.0, f32::NAN, f32::INFINITY, 1.0e12, 1.0e-9] {
         let r = RigidBody::dynamic().with_mass_properties(MassProperties { mass, ..unit });
         assert!(
             matches!(r, Err(PhysicsError::InvalidMass(_))),

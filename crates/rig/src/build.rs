@@ -58,7 +58,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use glam::{Mat3, Quat, Vec3};
 use marionette_physics::math::symmetric_eigen;
-use marionette_physics::{ConvexHull, Pose, Shape};
+use marionette_physics::{ConvexHull, MAX_MASS, MIN_MASS, Pose, Shape};
 use serde::{Deserialize, Serialize};
 
 use crate::error::RigError;
@@ -434,6 +434,17 @@ pub fn build_ragdoll(
                 source,
                 format!(
                     "bone '{}': mass properties are not finite and positive (mass {} kg)",
+                    bones[part.bone].name, part.mass
+                ),
+            ));
+        }
+        // Caught here, with the bone named, rather than when the body is spawned.
+        if !(MIN_MASS..=MAX_MASS).contains(&part.mass) {
+            return Err(RigError::model(
+                source,
+                format!(
+                    "bone '{}' would weigh {} kg, outside the physics' {MIN_MASS}..={MAX_MASS} kg \
+                     (check the density, target mass and the model's units)",
                     bones[part.bone].name, part.mass
                 ),
             ));
@@ -968,9 +979,11 @@ fn validate_options(o: &BuildOptions) -> Result<(), RigError> {
         ));
     }
     if let Some(m) = o.target_mass
-        && !positive(m)
+        && !(positive(m) && m <= MAX_MASS)
     {
-        return bad(format!("target mass must be finite and positive, got {m}"));
+        return bad(format!(
+            "target mass must be finite, positive and at most {MAX_MASS} kg, got {m}"
+        ));
     }
     if o.max_hull_vertices < 4 {
         return bad(format!(
@@ -1303,11 +1316,29 @@ mod tests {
                 min_thickness: -1.0,
                 ..BuildOptions::default()
             },
+            BuildOptions {
+                target_mass: Some(1.0e30),
+                ..BuildOptions::default()
+            },
         ] {
             assert!(matches!(
                 build_ragdoll(&good, &o),
                 Err(RigError::InvalidSettings { .. })
             ));
+        }
+        // A density that makes a part heavier (or lighter) than the physics takes: refused
+        // with the bone named, not at spawn.
+        for density in [1.0e30, 1.0e-12] {
+            let o = BuildOptions {
+                density,
+                ..BuildOptions::default()
+            };
+            match build_ragdoll(&good, &o) {
+                Err(RigError::InvalidModel { message, .. }) => {
+                    assert!(message.contains("would weigh"), "{message}")
+                }
+                other => panic!("density {density}: {other:?}"),
+            }
         }
     }
 
