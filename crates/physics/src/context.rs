@@ -47,6 +47,9 @@ pub struct StepStats {
     pub contact_points: usize,
     /// Contact points that matched a point of last step's manifold (warm started).
     pub matched_points: usize,
+    /// Box/hull manifolds rebuilt from last step's points instead of a new narrowphase (the
+    /// pair had barely moved relative to itself: see [`REUSE_DISTANCE`]).
+    pub reused_manifolds: usize,
     /// Joints solved.
     pub joints: usize,
     /// Awake islands.
@@ -124,6 +127,88 @@ pub struct Contact {
     pub manifold: ContactManifold,
     /// Impulses per point, in the manifold's point order.
     pub impulses: [PointImpulse; MAX_MANIFOLD_POINTS],
+    /// Where the points lie on each shape at the last full narrowphase of the pair.
+    frame: PairFrame,
+}
+
+/// A manifold's points in its two shapes' frames, from the pair's last full narrowphase: a
+/// polytope pair that has since moved less than [`REUSE_DISTANCE`] and [`REUSE_ANGLE`]
+/// relative to itself rebuilds its points from these instead of running the narrowphase
+/// again (the manifold's features cannot have changed more than that motion allows). The
+/// reference is the full computation, never a reuse, so the error does not accumulate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct PairFrame {
+    /// B's collider pose in A's collider frame; `None`: not reusable.
+    relative: Option<Pose>,
+    /// The normal in A's frame.
+    normal_a: Vec3,
+    /// Each point's surface point on A, in A's frame, and on B, in B's frame.
+    local_a: [Vec3; MAX_MANIFOLD_POINTS],
+    local_b: [Vec3; MAX_MANIFOLD_POINTS],
+    /// The margin (speculative distance plus sweeps) the points were found within: a pair
+    /// whose sweep has grown since (a body set moving) may have new features in reach.
+    margin: f32,
+}
+
+/// Largest relative translation (m) of a polytope pair over which its manifold is reused.
+pub const REUSE_DISTANCE: f32 = 0.00025;
+
+/// Largest relative rotation (rad, about 1 degree) over which a manifold is reused: at the
+/// 0.15 m a humanoid's hull reaches from its centre, 2.6 mm of point motion at most.
+pub const REUSE_ANGLE: f32 = 0.0175;
+
+impl PairFrame {
+    /// The frame of a manifold just computed at these collider poses.
+    fn of(m: &ContactManifold, pose_a: &Pose, pose_b: &Pose, margin: f32) -> PairFrame {
+        let mut f = PairFrame {
+            relative: Some(pose_a.inverse().mul_pose(pose_b)),
+            normal_a: pose_a.inverse_transform_vector(m.normal),
+            margin,
+            ..PairFrame::default()
+        };
+        for (k, p) in m.points().iter().enumerate() {
+            let half = 0.5 * p.separation * m.normal;
+            f.local_a[k] = pose_a.inverse_transform_point(p.point - half);
+            f.local_b[k] = pose_b.inverse_transform_point(p.point + half);
+        }
+        f
+    }
+
+    /// The manifold `prev` rebuilt at these poses, if the pair has moved little enough since
+    /// its frame was taken, its margin has not grown, and every point is still within
+    /// `margin`.
+    fn reuse(
+        &self,
+        prev: &ContactManifold,
+        pose_a: &Pose,
+        pose_b: &Pose,
+        margin: f32,
+    ) -> Option<ContactManifold> {
+        let reference = self.relative?;
+        let now = pose_a.inverse().mul_pose(pose_b);
+        let moved = (now.position - reference.position).length_squared();
+        // |dot| = cos(angle / 2) between the two relative rotations.
+        let turned = now.rotation.dot(reference.rotation).abs();
+        if !(moved <= REUSE_DISTANCE * REUSE_DISTANCE
+            && turned >= (0.5 * REUSE_ANGLE).cos()
+            && margin <= self.margin + REUSE_DISTANCE)
+        {
+            return None;
+        }
+        let mut m = *prev;
+        m.normal = pose_a.transform_vector(self.normal_a);
+        for k in 0..prev.count as usize {
+            let on_a = pose_a.transform_point(self.local_a[k]);
+            let on_b = pose_b.transform_point(self.local_b[k]);
+            let separation = m.normal.dot(on_b - on_a);
+            if !(separation <= margin) {
+                return None;
+            }
+            m.points[k].point = 0.5 * (on_a + on_b);
+            m.points[k].separation = separation;
+        }
+        Some(m)
+    }
 }
 
 impl Contact {
@@ -233,6 +318,7 @@ pub struct PhysicsContext {
     pub(crate) islands: Islands,
     pub(crate) step_count: u64,
     pub(crate) matched_points: usize,
+    pub(crate) reused_manifolds: usize,
     /// Pairs touching after the last step, sorted by key (for contact began / ended).
     pub(crate) touching: Vec<Touching>,
     /// Events not yet drained.
@@ -243,6 +329,14 @@ pub struct PhysicsContext {
 /// How close (m) a new contact point must be to an old one of the same pair to inherit its
 /// impulse when their feature ids differ.
 const MATCH_DISTANCE: f32 = 0.01;
+
+/// Boxes and hulls: the shapes whose pairs the narrowphase answers with one SAT manifold.
+fn is_polytope(shape: &crate::shape::Shape) -> bool {
+    matches!(
+        shape,
+        crate::shape::Shape::Cuboid { .. } | crate::shape::Shape::ConvexHull(_)
+    )
+}
 
 fn pair_key(a: hecs::Entity, b: hecs::Entity) -> (u64, u64) {
     let (x, y) = (a.to_bits().get(), b.to_bits().get());
@@ -261,6 +355,7 @@ impl PhysicsContext {
             islands: Islands::default(),
             step_count: 0,
             matched_points: 0,
+            reused_manifolds: 0,
             touching: Vec::new(),
             events: Vec::new(),
             scratch: Scratch::default(),
@@ -341,8 +436,10 @@ impl PhysicsContext {
         stats.timings.broadphase = lap();
         // 4. Narrowphase.
         self.matched_points = 0;
+        self.reused_manifolds = 0;
         self.update_contacts();
         stats.matched_points = self.matched_points;
+        stats.reused_manifolds = self.reused_manifolds;
         stats.timings.narrowphase = lap();
         // 5. Islands: wake what touches awake bodies, decide what is solved.
         let islands =
@@ -870,31 +967,35 @@ impl PhysicsContext {
                 .zip(s.narrowphase_chunks[..chunks].par_iter_mut())
                 .for_each(|(pairs, out)| {
                     out.contacts.clear();
-                    out.matched = 0;
+                    out.counts = PairCounts::default();
                     for &(p, q) in pairs {
                         inputs.collide_pair(
                             p,
                             q,
                             &mut out.contacts,
                             &mut out.manifolds,
-                            &mut out.matched,
+                            &mut out.counts,
                         );
                     }
                 });
             for out in &s.narrowphase_chunks[..chunks] {
                 new_contacts.extend_from_slice(&out.contacts);
-                self.matched_points += out.matched;
+                self.matched_points += out.counts.matched;
+                self.reused_manifolds += out.counts.reused;
             }
         } else {
+            let mut counts = PairCounts::default();
             for &(p, q) in &s.pairs {
                 inputs.collide_pair(
                     p,
                     q,
                     &mut new_contacts,
                     &mut s.manifold_scratch,
-                    &mut self.matched_points,
+                    &mut counts,
                 );
             }
+            self.matched_points += counts.matched;
+            self.reused_manifolds += counts.reused;
         }
         new_contacts.sort_unstable_by_key(|c| c.key());
         self.contacts = new_contacts;
@@ -1178,7 +1279,14 @@ const NARROWPHASE_CHUNK: usize = 64;
 pub(crate) struct NarrowphaseChunk {
     contacts: Vec<Contact>,
     manifolds: Vec<ContactManifold>,
+    counts: PairCounts,
+}
+
+/// What the narrowphase counts while it collides pairs.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct PairCounts {
     matched: usize,
+    reused: usize,
 }
 
 impl NarrowphaseChunk {
@@ -1210,7 +1318,7 @@ impl PairInputs<'_> {
         q: u32,
         out: &mut Vec<Contact>,
         manifolds: &mut Vec<ContactManifold>,
-        matched: &mut usize,
+        counts: &mut PairCounts,
     ) {
         let s = self;
         let old = self.old;
@@ -1244,21 +1352,34 @@ impl PairInputs<'_> {
         }
         let margin =
             self.speculative_distance + s.proxy_sweep[p as usize] + s.proxy_sweep[q as usize];
+        let (pose_a, pose_b) = (&s.proxy_pose[p as usize], &s.proxy_pose[q as usize]);
+        // Two polytopes (one manifold, sub-shape 0) that have barely moved relative to each
+        // other keep last step's points, moved with the shapes: the narrowphase's SAT over
+        // two 64-vertex hulls is most of a standing character's collision cost.
+        let polytopes = is_polytope(&ca.shape) && is_polytope(&cb.shape);
+        if polytopes
+            && let Ok(i) =
+                old.binary_search_by(|c| c.key().cmp(&(ea.to_bits().get(), eb.to_bits().get(), 0)))
+            && let Some(manifold) = old[i].frame.reuse(&old[i].manifold, pose_a, pose_b, margin)
+        {
+            counts.matched += manifold.count as usize;
+            counts.reused += 1;
+            out.push(Contact { manifold, ..old[i] });
+            return;
+        }
         manifolds.clear();
-        narrowphase::collide(
-            &ca.shape,
-            &s.proxy_pose[p as usize],
-            &cb.shape,
-            &s.proxy_pose[q as usize],
-            margin,
-            manifolds,
-        );
+        narrowphase::collide(&ca.shape, pose_a, &cb.shape, pose_b, margin, manifolds);
         for m in manifolds.iter() {
             let mut contact = Contact {
                 entity_a: ea,
                 entity_b: eb,
                 manifold: *m,
                 impulses: Default::default(),
+                frame: if polytopes {
+                    PairFrame::of(m, pose_a, pose_b, margin)
+                } else {
+                    PairFrame::default()
+                },
             };
             // Warm start from the same features of last step's manifold; a point whose
             // features changed (a reference face that flipped between two nearly parallel
@@ -1273,7 +1394,7 @@ impl PairInputs<'_> {
                         Some(j) if !used[j] => {
                             contact.impulses[k] = prev.impulses[j];
                             used[j] = true;
-                            *matched += 1;
+                            counts.matched += 1;
                         }
                         _ => unmatched[k] = true,
                     }
@@ -1293,7 +1414,7 @@ impl PairInputs<'_> {
                         if best.1 != usize::MAX {
                             contact.impulses[k] = prev.impulses[best.1];
                             used[best.1] = true;
-                            *matched += 1;
+                            counts.matched += 1;
                         }
                     }
                 }

@@ -36,7 +36,9 @@ pub use collider::{Collider, CollisionFilter};
 pub use components::{
     BodyKind, ExternalForce, KinematicTarget, MAX_MASS, MIN_MASS, RigidBody, SleepState, Velocity,
 };
-pub use context::{Contact, PhysicsContext, PointImpulse, StageTimings, StepStats};
+pub use context::{
+    Contact, PhysicsContext, PointImpulse, REUSE_ANGLE, REUSE_DISTANCE, StageTimings, StepStats,
+};
 pub use error::PhysicsError;
 pub use events::PhysicsEvent;
 pub use joint::{

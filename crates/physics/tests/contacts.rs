@@ -390,6 +390,7 @@ fn loaded_light_box_does_not_creep_down_a_slope() {
     let start = pose(&world, foot).position;
     run(&mut ctx, &mut world, 600);
     let crept = (pose(&world, foot).position - start).length();
+    eprintln!("the loaded box crept {:.2} mm in 10 s", crept * 1000.0);
     assert!(crept < 0.005, "the loaded box crept {crept} m in 10 s");
 }
 
@@ -505,4 +506,95 @@ fn box_on_plane(mass: f32) -> (hecs::World, hecs::Entity) {
         Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
     );
     (world, b)
+}
+
+/// Resting boxes keep their box-box manifolds from step to step (the pair has not moved
+/// relative to itself: `REUSE_DISTANCE`, `REUSE_ANGLE`), the reused points agree with a fresh
+/// narrowphase at the same poses within what that motion allows, and a box sliding on the
+/// ground box is collided afresh every step.
+#[test]
+fn resting_box_pairs_reuse_their_manifolds_and_moving_ones_do_not() {
+    use marionette_physics::narrowphase;
+    use marionette_physics::{REUSE_ANGLE, REUSE_DISTANCE};
+    let mut scene = scenes::box_stack(3, 0.5);
+    scene.context.settings.sleeping = false;
+    let mut reused_steps = 0;
+    for step in 0..180 {
+        let stats = scene.context.step(&mut scene.world, 1.0 / 60.0).unwrap();
+        if step >= 120 && stats.reused_manifolds >= 2 {
+            reused_steps += 1;
+        }
+    }
+    assert!(
+        reused_steps >= 54,
+        "the two box-box pairs were reused in {reused_steps} of 60 settled steps"
+    );
+    // Each box-box manifold against a fresh narrowphase: the reuse bound is the translation
+    // bound plus the rotation bound times the box's half diagonal.
+    let bound = REUSE_DISTANCE + REUSE_ANGLE * 0.5 * 3f32.sqrt();
+    let mut worst = 0.0f32;
+    let mut compared = 0;
+    for c in scene.context.contacts() {
+        let (Ok(ca), Ok(cb)) = (
+            scene.world.get::<&Collider>(c.entity_a),
+            scene.world.get::<&Collider>(c.entity_b),
+        ) else {
+            continue;
+        };
+        if !matches!(ca.shape, Shape::Cuboid { .. }) || !matches!(cb.shape, Shape::Cuboid { .. }) {
+            continue;
+        }
+        let pa = ca.world_pose(&pose(&scene.world, c.entity_a));
+        let pb = cb.world_pose(&pose(&scene.world, c.entity_b));
+        let mut fresh = Vec::new();
+        narrowphase::collide(&ca.shape, &pa, &cb.shape, &pb, 0.02, &mut fresh);
+        let fresh = &fresh[0];
+        for p in c.manifold.points() {
+            let q = fresh
+                .points()
+                .iter()
+                .min_by(|x, y| {
+                    (x.point - p.point)
+                        .length()
+                        .total_cmp(&(y.point - p.point).length())
+                })
+                .unwrap();
+            worst = worst.max((q.separation - p.separation).abs());
+            compared += 1;
+        }
+        assert!(c.manifold.normal.dot(fresh.normal) > (REUSE_ANGLE).cos());
+    }
+    eprintln!(
+        "reused vs fresh separation: {worst:.2e} m at worst over {compared} points (bound {bound:.4} m)"
+    );
+    assert!(compared >= 8);
+    assert!(worst <= bound, "{worst} m");
+
+    // A box sliding at 1 m/s on the ground box moves 17 mm a step relative to it: its one
+    // pair is collided afresh every step.
+    let mut scene = scenes::box_stack(1, 0.5);
+    scene.context.settings.sleeping = false;
+    let mut resting = 0;
+    for _ in 0..60 {
+        resting += scene
+            .context
+            .step(&mut scene.world, 1.0 / 60.0)
+            .unwrap()
+            .reused_manifolds;
+    }
+    assert!(
+        resting >= 50,
+        "a resting box reused its manifold in {resting} of 60 steps"
+    );
+    let top = scene.bodies[0];
+    let mut reused = 0;
+    for _ in 0..10 {
+        scene.world.get::<&mut Velocity>(top).unwrap().linear.x = 1.0;
+        reused += scene
+            .context
+            .step(&mut scene.world, 1.0 / 60.0)
+            .unwrap()
+            .reused_manifolds;
+    }
+    assert_eq!(reused, 0, "a sliding pair reused its manifold");
 }
