@@ -121,6 +121,10 @@ def main():
     for scene in sorted(os.listdir(os.path.join(assets, "scenes"))):
         if scene.endswith(".toml"):
             copy("scene", os.path.join(assets, "scenes", scene))
+    # The world target reads choices from bytes: a few fixed patterns to start from.
+    put("world", "zeros", bytes(64))
+    put("world", "ramp", bytes(range(256)))
+    put("world", "ones", bytes([1] * 200))
     print("seed corpora in", corpus)
 
 if __name__ == "__main__":

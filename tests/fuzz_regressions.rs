@@ -59,6 +59,11 @@ fn names_regressions() {
 }
 
 #[test]
+fn world_regressions() {
+    println!("world: {} inputs", replay("world", harness::world));
+}
+
+#[test]
 fn scene_regressions() {
     println!("scene: {} inputs", replay("scene", harness::scene));
 }
