@@ -373,6 +373,26 @@ pub fn world(data: &[u8]) {
             world.spawn((joint,));
         }
     }
+    // FUZZ_DUMP=1 prints the world before it is stepped (to see what a crashing input built).
+    if std::env::var("FUZZ_DUMP").is_ok() {
+        for (e, rb, pose, vel, col) in world
+            .query::<(hecs::Entity, &RigidBody, &Pose, &Velocity, &Collider)>()
+            .iter()
+        {
+            eprintln!(
+                "{e:?} m {} I {:?} {:?} {:?} {:?}",
+                rb.mass(),
+                rb.principal_inertia(),
+                pose,
+                vel,
+                col.shape
+            );
+        }
+        for (e, j) in world.query::<(hecs::Entity, &Joint)>().iter() {
+            eprintln!("{e:?} {j:?}");
+        }
+        eprintln!("{:?}", context.settings);
+    }
     for i in 0..8 {
         match context.step(&mut world, 1.0 / 60.0) {
             Ok(_) => {}

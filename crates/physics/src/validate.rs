@@ -74,6 +74,15 @@ pub fn check_after_step(
     Ok(())
 }
 
+/// A pose the step can use: finite, with a rotation that is a unit quaternion give or take
+/// drift (length within 0.7..1.4; the step normalises it). Found by fuzzing: a finite
+/// quaternion with a component of 4e37 passed a mere non-zero test, its length overflowed
+/// and its normalisation made the pose NaN.
+fn sane_pose(pose: &Pose) -> bool {
+    let len2 = pose.rotation.length_squared();
+    pose.is_finite() && (0.5..=2.0).contains(&len2)
+}
+
 /// Validates the settings, `dt` and the world; the first problem found is returned.
 pub fn validate_world(
     world: &hecs::World,
@@ -88,9 +97,9 @@ pub fn validate_world(
         .query::<(hecs::Entity, &crate::components::KinematicTarget)>()
         .iter()
     {
-        if !t.pose.is_finite() || t.pose.rotation.length_squared() < 1e-12 {
+        if !sane_pose(&t.pose) {
             return Err(PhysicsError::NonFinite {
-                what: "kinematic target",
+                what: "kinematic target (or its rotation is not a unit quaternion)",
                 entity,
             });
         }
@@ -106,9 +115,9 @@ pub fn validate_world(
         )>()
         .iter()
     {
-        if !pose.is_finite() || pose.rotation.length_squared() < 1e-12 {
+        if !sane_pose(pose) {
             return Err(PhysicsError::NonFinite {
-                what: "pose",
+                what: "pose (or its rotation is not a unit quaternion)",
                 entity,
             });
         }

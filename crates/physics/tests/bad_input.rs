@@ -46,12 +46,21 @@ type Spoil = fn(&mut hecs::World, hecs::Entity);
 
 #[test]
 fn non_finite_pose_velocity_force_torque() {
-    let cases: [(&str, Spoil); 6] = [
-        ("pose", |w, e| {
+    const POSE: &str = "pose (or its rotation is not a unit quaternion)";
+    let cases: [(&str, Spoil); 8] = [
+        (POSE, |w, e| {
             w.get::<&mut Pose>(e).unwrap().position.x = f32::NAN
         }),
-        ("pose", |w, e| {
+        (POSE, |w, e| {
             w.get::<&mut Pose>(e).unwrap().rotation = Quat::from_xyzw(f32::INFINITY, 0.0, 0.0, 1.0)
+        }),
+        // Finite but not a rotation (found by fuzzing: its length overflowed to infinity in
+        // the normalisation, and the pose became NaN).
+        (POSE, |w, e| {
+            w.get::<&mut Pose>(e).unwrap().rotation = Quat::from_xyzw(0.8, 0.9, -4.2e37, -1.0)
+        }),
+        (POSE, |w, e| {
+            w.get::<&mut Pose>(e).unwrap().rotation = Quat::from_xyzw(0.0, 0.0, 0.0, 0.1)
         }),
         ("linear velocity", |w, e| {
             w.get::<&mut Velocity>(e).unwrap().linear.y = f32::NAN
