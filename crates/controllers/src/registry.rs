@@ -13,6 +13,7 @@ use marionette_rig::{RagdollSettings, SkinnedModel};
 use crate::balance::{BalanceController, BalanceParams};
 use crate::controller::Controller;
 use crate::error::ControllerError;
+use crate::get_up::{GetUpController, GetUpParams};
 use crate::pose_tracking::{PoseTrackingController, PoseTrackingParams};
 use crate::protective::{ProtectiveFallController, ProtectiveFallParams};
 use crate::ragdoll::RagdollController;
@@ -52,7 +53,7 @@ enum Entry {
 /// registry.register("limp", |_params| Ok(Box::new(RagdollController)));
 /// assert_eq!(
 ///     registry.names(),
-///     ["balance", "limp", "pose_tracking", "protective_fall", "ragdoll"]
+///     ["balance", "get_up", "limp", "pose_tracking", "protective_fall", "ragdoll"]
 /// );
 /// let balance = registry.create("balance", &toml::Table::new()).unwrap();
 /// assert_eq!(balance.name(), "balance");
@@ -69,7 +70,7 @@ impl ControllerRegistry {
         Self::default()
     }
 
-    /// The built-in controllers: `ragdoll`, `balance`, `protective_fall` and `pose_tracking` (model-aware).
+    /// The built-in controllers: `ragdoll`, `balance`, `protective_fall`, `get_up` and `pose_tracking` (model-aware).
     pub fn with_builtins() -> Self {
         let mut r = Self::new();
         r.register("ragdoll", |params| {
@@ -93,6 +94,13 @@ impl ControllerRegistry {
                 .try_into()
                 .map_err(|e| ControllerError::config(format!("protective_fall parameters: {e}")))?;
             Ok(Box::new(ProtectiveFallController::new(p)?))
+        });
+        r.register("get_up", |params| {
+            let p: GetUpParams = params
+                .clone()
+                .try_into()
+                .map_err(|e| ControllerError::config(format!("get_up parameters: {e}")))?;
+            Ok(Box::new(GetUpController::new(p)?))
         });
         r.register_with_model("pose_tracking", |params, m| {
             let p: PoseTrackingParams = params

@@ -1,0 +1,659 @@
+//! The get-up controller: from lying on the ground, face down (prone) or face up (supine),
+//! back to standing, then it hands the body to balance.
+//!
+//! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
+//!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
+//!   0.1; balance and the protective fall do not bid on a lying body).
+//! - **Prone or supine** is read at activation from the pelvis's forward axis (the joint
+//!   frame's Z on the pelvis, the model's forward at the bind pose) against the world up.
+//!   A supine body first rolls over to prone; a body on its side counts as whichever way its
+//!   pelvis faces.
+//! - **Phases**: a sequence of key poses (joint angles in the limits file's convention, the
+//!   right side mirrored), each reached by ramping every joint's target from where it was at
+//!   the phase's start (a smoothstep over the phase's `ramp`), held by implicit orientation
+//!   drives of absolute stiffness `stiffness_scale * g * max(m l)` over the joint's two
+//!   sides (the heavier side's mass times its COM's lever about the joint: the load it may
+//!   have to lift when the other side rests on the ground), torque-capped at human strength.
+//!   A phase ends when its exit condition is measured (contacts, heights, the COM over the
+//!   feet) or fails at its timeout.
+//! - **Rise**: in the last phases the COM is kept over the feet by the hips and ankles (the
+//!   commanded hip angle leans the trunk forward by the COM's horizontal offset behind the
+//!   feet' centre, and explicit ankle torques as the balance controller applies them).
+//! - **Succeeds** once standing: both feet on the ground and nothing else, the trunk upright,
+//!   the COM over the support polygon and slow for `settle_s`; the supervisor's next round
+//!   then finds balance's preconditions met. **Fails** when a phase times out or
+//!   `max_time_s` passes.
+
+use glam::{Quat, Vec2, Vec3};
+use marionette_physics::{OrientationDrive, Spring};
+use serde::{Deserialize, Serialize};
+
+use crate::balance::human_torque_cap;
+use crate::controller::{ControlContext, Controller, Goal, Status};
+use crate::error::{ControllerError, check_params};
+
+/// The get-up controller's parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GetUpParams {
+    /// It bids only when the COM is lower than this (m): lying, not crouching or standing.
+    pub max_com_height: f32,
+    /// It bids only when the COM is slower than this (m/s).
+    pub rest_speed: f32,
+    /// Drive stiffness in units of `g * m * l` of the heavier side of each joint.
+    pub stiffness_scale: f32,
+    /// Damping ratio of the drives (about the heavier side's inertia `m l^2`).
+    pub damping_ratio: f32,
+    /// How long the standing conditions must hold before it succeeds (s).
+    pub settle_s: f32,
+    /// Longest a get-up may take before it fails (s).
+    pub max_time_s: f32,
+    /// Natural frequency of the trunk's orientation hold (Hz).
+    pub trunk_hertz: f32,
+    /// Radius of gyration of the whole body about the trunk's pivot, for the trunk hold's
+    /// inertia `m r^2` (m).
+    pub trunk_radius: f32,
+}
+
+impl Default for GetUpParams {
+    fn default() -> Self {
+        GetUpParams {
+            max_com_height: 0.4,
+            rest_speed: 0.2,
+            stiffness_scale: 3.0,
+            damping_ratio: 0.3,
+            settle_s: 0.3,
+            max_time_s: 8.0,
+            trunk_hertz: 2.0,
+            trunk_radius: 0.3,
+        }
+    }
+}
+
+impl GetUpParams {
+    fn validate(&self) -> Result<(), ControllerError> {
+        check_params(
+            "get-up",
+            &[
+                ("max_com_height", self.max_com_height),
+                ("stiffness_scale", self.stiffness_scale),
+                ("max_time_s", self.max_time_s),
+                ("trunk_hertz", self.trunk_hertz),
+                ("trunk_radius", self.trunk_radius),
+            ],
+            &[
+                ("rest_speed", self.rest_speed),
+                ("damping_ratio", self.damping_ratio),
+                ("settle_s", self.settle_s),
+            ],
+        )
+    }
+}
+
+/// Which way the body lies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Lying {
+    /// Face down.
+    Prone,
+    /// Face up.
+    Supine,
+}
+
+/// The phases of a get-up, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Supine: roll over onto the front.
+    Roll,
+    /// Prone: limbs laid out straight (arms out to the sides, legs a little apart), the
+    /// trunk turned face down: every fall starts the rest of the sequence from here.
+    Flatten,
+    /// The arms out to the sides, elbows bent so that the forearms stand on the
+    /// ground beside the chest.
+    Hands,
+    /// The arms push the chest off the ground, legs straight.
+    PushUp,
+    /// Hands and knees under the body, the trunk lifted (all fours).
+    AllFours,
+    /// From all fours back onto the feet: a deep squat with the hands still down.
+    Crouch,
+    /// Legs and trunk straightened with the COM kept over the feet.
+    Rise,
+    /// Standing still until the standing conditions hold.
+    Stand,
+}
+
+/// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
+/// convention for the left side; the right side mirrors twist and swing Z).
+#[derive(Clone, Copy, Debug, Default)]
+struct KeyPose {
+    spine: [f32; 3],
+    chest: [f32; 3],
+    neck: [f32; 3],
+    shoulder: [f32; 3],
+    elbow: [f32; 3],
+    hip: [f32; 3],
+    knee: [f32; 3],
+    ankle: [f32; 3],
+}
+
+/// What a phase holds and how long it ramps to it.
+struct PhaseSpec {
+    pose: KeyPose,
+    /// The trunk's pitch above the horizontal at the end of the ramp (degrees; 0 face
+    /// down, head towards the heading; 90 upright), held by torques across the hips and
+    /// shoulders; `None`: the trunk is left to the joints.
+    pitch_deg: Option<f32>,
+    ramp_s: f32,
+    timeout_s: f32,
+}
+
+fn spec(phase: Phase) -> PhaseSpec {
+    match phase {
+        Phase::Roll => PhaseSpec {
+            pitch_deg: None,
+            pose: KeyPose::default(),
+            ramp_s: 0.8,
+            timeout_s: 2.0,
+        },
+        Phase::Flatten => PhaseSpec {
+            pitch_deg: Some(0.0),
+            pose: KeyPose {
+                hip: [0.0, 0.0, 10.0],
+                ..Default::default()
+            },
+            ramp_s: 0.6,
+            timeout_s: 2.0,
+        },
+        Phase::Hands => PhaseSpec {
+            pitch_deg: Some(10.0),
+            pose: KeyPose {
+                shoulder: [0.0, 0.0, 0.0],
+                elbow: [0.0, -90.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 0.6,
+            timeout_s: 2.0,
+        },
+        Phase::PushUp => PhaseSpec {
+            pitch_deg: Some(30.0),
+            pose: KeyPose {
+                shoulder: [0.0, -60.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 0.8,
+            timeout_s: 2.0,
+        },
+        // Shoulders flexed 90 (the arms point out of the chest, at the ground), hips and
+        // knees at 90: a table on hands and knees.
+        Phase::AllFours => PhaseSpec {
+            pitch_deg: Some(5.0),
+            pose: KeyPose {
+                shoulder: [0.0, -90.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -90.0, 0.0],
+                knee: [0.0, 90.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 1.0,
+            timeout_s: 2.0,
+        },
+        Phase::Crouch => PhaseSpec {
+            pitch_deg: Some(15.0),
+            pose: KeyPose {
+                shoulder: [0.0, -90.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -115.0, 0.0],
+                knee: [0.0, 130.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 1.0,
+            timeout_s: 2.0,
+        },
+        Phase::Rise => PhaseSpec {
+            pitch_deg: Some(90.0),
+            pose: KeyPose {
+                shoulder: [0.0, 0.0, -75.0],
+                elbow: [0.0, -10.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 1.2,
+            timeout_s: 2.5,
+        },
+        Phase::Stand => PhaseSpec {
+            pitch_deg: Some(90.0),
+            pose: KeyPose {
+                shoulder: [0.0, 0.0, -75.0],
+                elbow: [0.0, -10.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 0.3,
+            timeout_s: 2.0,
+        },
+    }
+}
+
+/// The relative rotation with joint angles `a` (rad: twist, swing Y, swing Z), the inverse
+/// of [`marionette_rig::animation::joint_angles`]: the swing turns frame X to its direction,
+/// after the twist about X.
+fn from_angles(a: Vec3) -> Quat {
+    let phi = (a.y * a.y + a.z * a.z).sqrt();
+    let swing = if phi < 1e-7 {
+        Quat::IDENTITY
+    } else {
+        // joint_angles: swing_y = -phi b.z / s, swing_z = phi b.y / s for the axis b.
+        let axis_dir = Vec3::new(0.0, a.z / phi, -a.y / phi);
+        let b = Vec3::new(phi.cos(), phi.sin() * axis_dir.y, phi.sin() * axis_dir.z);
+        Quat::from_rotation_arc(Vec3::X, b)
+    };
+    (swing * Quat::from_rotation_x(a.x)).normalize()
+}
+
+/// What a joint is in the key poses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    Spine,
+    Chest,
+    Neck,
+    Shoulder,
+    Elbow,
+    Hip,
+    Knee,
+    Ankle,
+    Other,
+}
+
+fn role_of(child: &str) -> Role {
+    let n = child;
+    if n == "spine" {
+        Role::Spine
+    } else if n == "chest" {
+        Role::Chest
+    } else if n == "neck" || n == "head" {
+        Role::Neck
+    } else if n.starts_with("upper_arm") {
+        Role::Shoulder
+    } else if n.starts_with("forearm") {
+        Role::Elbow
+    } else if n.starts_with("thigh") {
+        Role::Hip
+    } else if n.starts_with("shin") {
+        Role::Knee
+    } else if n.starts_with("foot") {
+        Role::Ankle
+    } else {
+        Role::Other
+    }
+}
+
+impl KeyPose {
+    /// The target relative rotation of a joint of `role` (`right`: the mirrored side).
+    fn target(&self, role: Role, right: bool) -> Quat {
+        let deg = match role {
+            Role::Spine => self.spine,
+            Role::Chest => self.chest,
+            Role::Neck => self.neck,
+            Role::Shoulder => self.shoulder,
+            Role::Elbow => self.elbow,
+            Role::Hip => self.hip,
+            Role::Knee => self.knee,
+            Role::Ankle => self.ankle,
+            Role::Other => [0.0; 3],
+        };
+        let sign = if right { -1.0 } else { 1.0 };
+        from_angles(Vec3::new(
+            sign * deg[0].to_radians(),
+            deg[1].to_radians(),
+            sign * deg[2].to_radians(),
+        ))
+    }
+}
+
+/// One joint under control: its role, side, drive gains and the ramp's start.
+#[derive(Clone, Copy, Debug)]
+struct Driven {
+    role: Role,
+    right: bool,
+    stiffness: f32,
+    damping: f32,
+    cap: f32,
+    from: Quat,
+}
+
+/// The rotation whose frame has `up` as X and `forward` as Z (the joint frames' layout).
+fn frame_rotation(up: Vec3, forward: Vec3) -> Quat {
+    let x = up.normalize();
+    let z = (forward - x * forward.dot(x)).normalize();
+    Quat::from_mat3(&glam::Mat3::from_cols(x, z.cross(x), z)).normalize()
+}
+
+/// Gets a lying body back on its feet; see the module documentation.
+///
+/// ```
+/// use marionette_controllers::{Controller, GetUpController, GetUpParams};
+///
+/// let get_up = GetUpController::new(GetUpParams::default()).unwrap();
+/// assert_eq!(get_up.name(), "get_up");
+/// let bad = GetUpParams { max_time_s: 0.0, ..Default::default() };
+/// assert!(GetUpController::new(bad).is_err());
+/// ```
+#[derive(Clone, Debug)]
+pub struct GetUpController {
+    params: GetUpParams,
+    joints: Vec<Driven>,
+    /// How the body lay at activation.
+    pub lying: Option<Lying>,
+    /// The phase now.
+    pub phase: Option<Phase>,
+    start: f32,
+    phase_start: f32,
+    /// Horizontal direction from the feet to the head at activation (world XZ).
+    heading: Vec2,
+    /// Trunk pitch at the phase's start (rad).
+    pitch_from: f32,
+    standing_since: Option<f32>,
+    failed: bool,
+}
+
+impl GetUpController {
+    /// A get-up controller with `params`. Errors: a parameter that is not finite, negative,
+    /// or zero where it must be positive.
+    pub fn new(params: GetUpParams) -> Result<Self, ControllerError> {
+        params.validate()?;
+        Ok(GetUpController {
+            params,
+            joints: Vec::new(),
+            lying: None,
+            phase: None,
+            start: 0.0,
+            phase_start: 0.0,
+            heading: Vec2::Y,
+            pitch_from: 0.0,
+            standing_since: None,
+            failed: false,
+        })
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &GetUpParams {
+        &self.params
+    }
+
+    fn lying_still(&self, ctx: &ControlContext) -> bool {
+        let s = ctx.state();
+        !s.non_foot_contacts.is_empty()
+            && s.com_height < self.params.max_com_height
+            && s.com_velocity.length() < self.params.rest_speed
+    }
+
+    /// The pelvis's forward (the model's forward at the bind pose) and up axes in the world.
+    fn pelvis_axes(ctx: &ControlContext) -> Result<(Vec3, Vec3), ControllerError> {
+        let c = ctx.character();
+        let pelvis = c.require_part("pelvis")?;
+        let j = (0..c.joints.len())
+            .find(|&j| c.joint_parts[j].0 == pelvis && c.part_names[c.joint_parts[j].1] == "spine")
+            .ok_or_else(|| ControllerError::MissingBody("spine".into()))?;
+        let frame = ctx.joint(j)?.local_frame_a;
+        let r = ctx.state().body_poses[pelvis].rotation * frame.rotation;
+        Ok((r * Vec3::Z, r * Vec3::X))
+    }
+
+    fn enter(&mut self, ctx: &ControlContext, phase: Phase) {
+        let s = ctx.state();
+        for (j, d) in self.joints.iter_mut().enumerate() {
+            d.from = s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative);
+        }
+        eprintln!("PHASE {:?} at {:.2}", phase, s.time); // PROBE
+        self.phase = Some(phase);
+        self.phase_start = s.time;
+        self.pitch_from = Self::pelvis_axes(ctx).map_or(0.0, |(_, up)| up.y.clamp(-1.0, 1.0).asin());
+        self.standing_since = None;
+    }
+
+    /// Turns the trunk towards `pitch` (rad above the horizontal along the heading, no
+    /// roll) by a world-frame PD torque on the pelvis, reacted across the hips, and the same
+    /// on the chest, reacted across the shoulders: the limbs braced on the ground carry it.
+    fn hold_trunk(&self, ctx: &mut ControlContext, pitch: f32) -> Result<(), ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
+        let want_up = h * pitch.cos() + Vec3::Y * pitch.sin();
+        let want_forward = -Vec3::Y * pitch.cos() + h * pitch.sin();
+        let error = (frame_rotation(want_up, want_forward)
+            * frame_rotation(up, forward).inverse())
+        .to_scaled_axis();
+        let pelvis = c.require_part("pelvis")?;
+        let inertia = s.mass * self.params.trunk_radius * self.params.trunk_radius;
+        let w = std::f32::consts::TAU * self.params.trunk_hertz;
+        let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[pelvis].angular);
+        let hips: Vec<usize> = (0..self.joints.len())
+            .filter(|&j| self.joints[j].role == Role::Hip)
+            .collect();
+        let shoulders: Vec<usize> = (0..self.joints.len())
+            .filter(|&j| self.joints[j].role == Role::Shoulder)
+            .collect();
+        for (set, share) in [(&hips, 0.5f32), (&shoulders, 0.5)] {
+            for &j in set {
+                let t = -torque * share / set.len() as f32;
+                ctx.add_joint_torque(j, t.clamp_length_max(self.joints[j].cap))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the body stands: both feet down and nothing else, upright, COM over the
+    /// polygon and slow.
+    fn standing(ctx: &ControlContext) -> bool {
+        let s = ctx.state();
+        !s.feet_on_ground.is_empty()
+            && s.feet_on_ground.iter().all(|&f| f)
+            && s.non_foot_contacts.is_empty()
+            && s.trunk_tilt < 15f32.to_radians()
+            && s.com_to_support_edge > 0.02
+            && s.capture_point_to_support_edge > 0.02
+            && s.com_velocity.length() < 0.2
+    }
+
+    /// The measured condition that ends `phase`.
+    fn phase_done(&self, ctx: &ControlContext, phase: Phase, elapsed: f32) -> bool {
+        let s = ctx.state();
+        let ramp = spec(phase).ramp_s;
+        match phase {
+            Phase::Roll => {
+                elapsed >= ramp
+                    && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < -0.3)
+            }
+            Phase::Flatten | Phase::Hands | Phase::PushUp => elapsed >= ramp,
+            Phase::AllFours => elapsed >= ramp && s.com_height > 0.35,
+            Phase::Crouch => {
+                let all_feet = s.feet_on_ground.iter().all(|&f| f);
+                elapsed >= ramp && all_feet && s.com_to_support_edge > -0.05
+            }
+            Phase::Rise => elapsed >= ramp,
+            Phase::Stand => false,
+        }
+    }
+}
+
+fn next_phase(phase: Phase) -> Option<Phase> {
+    match phase {
+        Phase::Roll => Some(Phase::Flatten),
+        Phase::Flatten => Some(Phase::Hands),
+        Phase::Hands => Some(Phase::PushUp),
+        Phase::PushUp => Some(Phase::AllFours),
+        Phase::AllFours => Some(Phase::Crouch),
+        Phase::Crouch => Some(Phase::Rise),
+        Phase::Rise => Some(Phase::Stand),
+        Phase::Stand => None,
+    }
+}
+
+fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+impl Controller for GetUpController {
+    fn name(&self) -> &str {
+        "get_up"
+    }
+
+    fn bid(&self, ctx: &ControlContext, goal: &Goal) -> f32 {
+        if *goal == Goal::Stand && self.lying_still(ctx) {
+            0.5
+        } else {
+            0.0
+        }
+    }
+
+    fn status(&self, ctx: &ControlContext) -> Status {
+        let s = ctx.state();
+        if self.failed || s.time - self.start > self.params.max_time_s {
+            return Status::Failed;
+        }
+        match (self.phase, self.standing_since) {
+            (Some(Phase::Stand), Some(since)) if s.time - since >= self.params.settle_s => {
+                Status::Succeeded
+            }
+            _ => Status::Running,
+        }
+    }
+
+    fn activate(&mut self, ctx: &mut ControlContext) -> Result<(), ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        let g = ctx.physics().settings.gravity.length();
+        let p = &self.params;
+        self.joints.clear();
+        let all: Vec<usize> = (0..c.bodies.len()).collect();
+        for j in 0..c.joints.len() {
+            let (pa, pb) = c.joint_parts[j];
+            let pivot = s.body_poses[pa].transform_point(ctx.joint(j)?.local_frame_a.position);
+            let sub = &c.child_subtree[j];
+            let rest: Vec<usize> = all.iter().copied().filter(|k| !sub.contains(k)).collect();
+            let (mc, cc) = s.mass_and_com(c, sub);
+            let (mr, cr) = s.mass_and_com(c, &rest);
+            let (lc, lr) = ((cc - pivot).length(), (cr - pivot).length());
+            let (m, l) = if mc * lc >= mr * lr {
+                (mc, lc)
+            } else {
+                (mr, lr)
+            };
+            let l = l.max(0.02);
+            let stiffness = p.stiffness_scale * g * m * l;
+            let damping = 2.0 * p.damping_ratio * (stiffness * m * l * l).sqrt();
+            let name = &c.part_names[pb];
+            self.joints.push(Driven {
+                role: role_of(name),
+                right: name.ends_with("_r"),
+                stiffness,
+                damping,
+                cap: human_torque_cap(name),
+                from: s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative),
+            });
+        }
+        let (forward, _) = Self::pelvis_axes(ctx)?;
+        let lying = if forward.y <= 0.0 {
+            Lying::Prone
+        } else {
+            Lying::Supine
+        };
+        self.lying = Some(lying);
+        let (_, up) = Self::pelvis_axes(ctx)?;
+        self.heading = Vec2::new(up.x, up.z).try_normalize().unwrap_or(Vec2::Y);
+        self.start = s.time;
+        self.failed = false;
+        let first = match lying {
+            Lying::Prone => Phase::Flatten,
+            Lying::Supine => Phase::Roll,
+        };
+        self.enter(ctx, first);
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+        let Some(mut phase) = self.phase else {
+            return Ok(());
+        };
+        let now = ctx.state().time;
+        let elapsed = now - self.phase_start;
+        if self.phase_done(ctx, phase, elapsed) {
+            if let Some(next) = next_phase(phase) {
+                self.enter(ctx, next);
+                phase = next;
+            }
+        } else if elapsed > spec(phase).timeout_s && phase != Phase::Stand {
+            self.failed = true;
+            eprintln!("FAILED {:?} timeout", phase); // PROBE
+        }
+        if phase == Phase::Stand {
+            if Self::standing(ctx) {
+                self.standing_since.get_or_insert(now);
+            } else {
+                self.standing_since = None;
+            }
+        }
+        let sp = spec(phase);
+        let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
+        for j in 0..self.joints.len() {
+            let d = self.joints[j];
+            let key = sp.pose.target(d.role, d.right);
+            let target = d.from.slerp(key, blend).normalize();
+            let drive = OrientationDrive {
+                target,
+                target_angular_velocity: Vec3::ZERO,
+                spring: Spring::Stiffness {
+                    stiffness: d.stiffness,
+                    damping: d.damping,
+                },
+                max_torque: d.cap,
+            };
+            ctx.set_orientation_drive(j, Some(drive))?;
+        }
+        if let Some(pitch) = sp.pitch_deg {
+            let pitch = self.pitch_from + (pitch.to_radians() - self.pitch_from) * blend;
+            self.hold_trunk(ctx, pitch)?;
+        }
+        Ok(())
+    }
+
+    fn deactivate(&mut self, ctx: &mut ControlContext) {
+        for j in 0..ctx.character().joints.len() {
+            // Errors here mean the joint is gone; there is nothing left to remove then.
+            let _ = ctx.reset_drives(j);
+        }
+        self.joints.clear();
+        self.phase = None;
+        self.standing_since = None;
+    }
+
+    fn clone_box(&self) -> Option<Box<dyn Controller>> {
+        Some(Box::new(self.clone()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use marionette_rig::animation::joint_angles;
+
+    #[test]
+    fn from_angles_inverts_joint_angles() {
+        for a in [
+            Vec3::new(0.0, -1.2, 0.0),
+            Vec3::new(0.3, 0.4, -0.7),
+            Vec3::new(-0.2, 0.0, 1.1),
+        ] {
+            let back = joint_angles(from_angles(a));
+            assert!((back - a).length() < 1e-4, "{a} -> {back}");
+        }
+    }
+}
