@@ -48,6 +48,10 @@ pub struct GetUpParams {
     pub settle_s: f32,
     /// Longest a get-up may take before it fails (s).
     pub max_time_s: f32,
+    /// Natural frequency of the shoulders' explicit hold (Hz).
+    pub arm_hertz: f32,
+    /// Natural frequency of the aimed limb segments (Hz).
+    pub aim_hertz: f32,
     /// Natural frequency of the trunk's orientation hold (Hz).
     pub trunk_hertz: f32,
     /// Radius of gyration of the whole body about the trunk's pivot, for the trunk hold's
@@ -64,6 +68,8 @@ impl Default for GetUpParams {
             damping_ratio: 0.3,
             settle_s: 0.3,
             max_time_s: 8.0,
+            arm_hertz: 6.0,
+            aim_hertz: 4.0,
             trunk_hertz: 2.0,
             trunk_radius: 0.3,
         }
@@ -78,6 +84,8 @@ impl GetUpParams {
                 ("max_com_height", self.max_com_height),
                 ("stiffness_scale", self.stiffness_scale),
                 ("max_time_s", self.max_time_s),
+                ("arm_hertz", self.arm_hertz),
+                ("aim_hertz", self.aim_hertz),
                 ("trunk_hertz", self.trunk_hertz),
                 ("trunk_radius", self.trunk_radius),
             ],
@@ -114,6 +122,9 @@ pub enum Phase {
     Hands,
     /// The arms push the chest off the ground, legs straight.
     PushUp,
+    /// The knees drawn under the hips (the pelvis lifts on them), forearms down beside the
+    /// chest.
+    Knees,
     /// Hands and knees under the body, the trunk lifted (all fours).
     AllFours,
     /// From all fours back onto the feet: a deep squat with the hands still down.
@@ -145,6 +156,11 @@ struct PhaseSpec {
     /// down, head towards the heading; 90 upright), held by torques across the hips and
     /// shoulders; `None`: the trunk is left to the joints.
     pitch_deg: Option<f32>,
+    /// Limb segments aimed in the world instead of held by their joint angle: the bone of
+    /// the joint of that role (from its joint to the next one down the limb) points along
+    /// `(left, up, heading)` (the body's left at its heading, world up, the heading; the
+    /// right side mirrors `left`), turned by an explicit PD torque across the joint.
+    aim: &'static [(Role, [f32; 3])],
     ramp_s: f32,
     timeout_s: f32,
 }
@@ -153,12 +169,14 @@ fn spec(phase: Phase) -> PhaseSpec {
     match phase {
         Phase::Roll => PhaseSpec {
             pitch_deg: None,
+            aim: &[],
             pose: KeyPose::default(),
             ramp_s: 0.8,
             timeout_s: 2.0,
         },
         Phase::Flatten => PhaseSpec {
             pitch_deg: Some(0.0),
+            aim: &[],
             pose: KeyPose {
                 hip: [0.0, 0.0, 10.0],
                 ..Default::default()
@@ -168,9 +186,12 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         Phase::Hands => PhaseSpec {
             pitch_deg: Some(10.0),
+            aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, 0.0],
                 elbow: [0.0, -90.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
@@ -179,6 +200,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         Phase::PushUp => PhaseSpec {
             pitch_deg: Some(30.0),
+            aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -60.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -190,12 +212,26 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         // Shoulders flexed 90 (the arms point out of the chest, at the ground), hips and
         // knees at 90: a table on hands and knees.
-        Phase::AllFours => PhaseSpec {
-            pitch_deg: Some(5.0),
+        Phase::Knees => PhaseSpec {
+            pitch_deg: Some(-20.0),
+            aim: &[],
             pose: KeyPose {
-                shoulder: [0.0, -90.0, 0.0],
+                elbow: [0.0, -90.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 0.8,
+            timeout_s: 2.0,
+        },
+        Phase::AllFours => PhaseSpec {
+            pitch_deg: Some(0.0),
+            aim: &[],
+            pose: KeyPose {
+                shoulder: [0.0, -80.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -90.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
                 knee: [0.0, 90.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
@@ -205,6 +241,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         Phase::Crouch => PhaseSpec {
             pitch_deg: Some(15.0),
+            aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -90.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -219,6 +256,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         Phase::Rise => PhaseSpec {
             pitch_deg: Some(90.0),
+            aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, -75.0],
                 elbow: [0.0, -10.0, 0.0],
@@ -229,6 +267,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         Phase::Stand => PhaseSpec {
             pitch_deg: Some(90.0),
+            aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, -75.0],
                 elbow: [0.0, -10.0, 0.0],
@@ -320,11 +359,20 @@ impl KeyPose {
 #[derive(Clone, Copy, Debug)]
 struct Driven {
     role: Role,
+    /// The next joint down the limb (the end of this joint's bone).
+    end: Option<usize>,
     right: bool,
     stiffness: f32,
     damping: f32,
     cap: f32,
     from: Quat,
+}
+
+/// World position of joint `j`'s anchor on its parent body.
+fn anchor(ctx: &ControlContext, j: usize) -> Result<Vec3, ControllerError> {
+    let c = ctx.character();
+    let frame = ctx.joint(j)?.local_frame_a;
+    Ok(ctx.state().body_poses[c.joint_parts[j].0].transform_point(frame.position))
 }
 
 /// The rotation whose frame has `up` as X and `forward` as Z (the joint frames' layout).
@@ -440,13 +488,99 @@ impl GetUpController {
         let shoulders: Vec<usize> = (0..self.joints.len())
             .filter(|&j| self.joints[j].role == Role::Shoulder)
             .collect();
-        for (set, share) in [(&hips, 0.5f32), (&shoulders, 0.5)] {
+        for (set, share) in [(&hips, 1.0f32), (&shoulders, 0.0)] {
             for &j in set {
                 let t = -torque * share / set.len() as f32;
                 ctx.add_joint_torque(j, t.clamp_length_max(self.joints[j].cap))?;
             }
         }
         Ok(())
+    }
+
+    /// Turns the bone of joint `j` towards `dir` (`(left, up, heading)`, see
+    /// [`PhaseSpec::aim`]) by a world-frame PD torque across the joint on the limb below it,
+    /// with gravity compensation of that limb.
+    fn aim_bone(
+        &self,
+        ctx: &mut ControlContext,
+        j: usize,
+        dir: [f32; 3],
+    ) -> Result<(), ControllerError> {
+        let d = self.joints[j];
+        let Some(end) = d.end else {
+            return Ok(());
+        };
+        let c = ctx.character();
+        let s = ctx.state();
+        let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
+        let left = Vec3::Y.cross(h);
+        let side = if d.right { -1.0 } else { 1.0 };
+        let want = (left * dir[0] * side + Vec3::Y * dir[1] + h * dir[2]).normalize_or_zero();
+        let pivot = anchor(ctx, j)?;
+        let tip = anchor(ctx, end)?;
+        let bone = (tip - pivot).normalize_or_zero();
+        let error = Quat::from_rotation_arc(bone, want).to_scaled_axis();
+        let (_, child) = c.joint_parts[j];
+        let (m, com) = s.mass_and_com(c, &c.child_subtree[j]);
+        let inertia = m * (com - pivot).length_squared().max(0.02 * 0.02);
+        let w = std::f32::consts::TAU * self.params.aim_hertz;
+        let gravity = ctx.physics().settings.gravity;
+        let hold = -(com - pivot).cross(gravity * m);
+        let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[child].angular) + hold;
+        let torque = torque.clamp_length_max(d.cap);
+        ctx.add_joint_torque(j, torque)?;
+        // A light link above (the clavicle) would give way under the reaction (its drive is
+        // capped on its own small inertia): the same torque across its joint passes the
+        // reaction on to the body above it.
+        let parent = c.joint_parts[j].0;
+        if c.part_names[parent].starts_with("clavicle")
+            && let Some(k) = c.joint_of_child(parent)
+        {
+            ctx.add_joint_torque(k, torque)?;
+        }
+        Ok(())
+    }
+
+    /// Holds the upper arm of shoulder joint `j` at the relative rotation `target` (with the
+    /// clavicle at its bind pose) by an explicit PD torque between the upper arm and the
+    /// chest: the clavicle between them is too light for its drive to carry the load of
+    /// the arm pushing on the ground.
+    fn hold_shoulder(
+        &self,
+        ctx: &mut ControlContext,
+        j: usize,
+        target: Quat,
+    ) -> Result<(), ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        let (clavicle, upper) = c.joint_parts[j];
+        let Some(k) = c.joint_of_child(clavicle) else {
+            return Ok(());
+        };
+        let chest = c.joint_parts[k].0;
+        let (jc, js) = (ctx.joint(k)?, ctx.joint(j)?);
+        let want = s.body_poses[chest].rotation
+            * jc.local_frame_a.rotation
+            * jc.local_frame_b.rotation.inverse()
+            * js.local_frame_a.rotation
+            * target
+            * js.local_frame_b.rotation.inverse();
+        let mut error = (want * s.body_poses[upper].rotation.inverse()).normalize();
+        if error.w < 0.0 {
+            error = -error;
+        }
+        let error = error.to_scaled_axis();
+        let pivot = anchor(ctx, j)?;
+        let (m, com) = s.mass_and_com(c, &c.child_subtree[j]);
+        let inertia = m * (com - pivot).length_squared().max(0.02 * 0.02);
+        let w = std::f32::consts::TAU * self.params.arm_hertz;
+        let rate = s.body_velocities[upper].angular - s.body_velocities[chest].angular;
+        let gravity = ctx.physics().settings.gravity;
+        let hold = -(com - pivot).cross(gravity * m);
+        let torque = (inertia * (w * w * error - 2.0 * w * rate) + hold)
+            .clamp_length_max(self.joints[j].cap);
+        ctx.add_joint_torque(j, torque)?;
+        ctx.add_joint_torque(k, torque)
     }
 
     /// Whether the body stands: both feet down and nothing else, upright, COM over the
@@ -471,7 +605,7 @@ impl GetUpController {
                 elapsed >= ramp
                     && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < -0.3)
             }
-            Phase::Flatten | Phase::Hands | Phase::PushUp => elapsed >= ramp,
+            Phase::Flatten | Phase::Hands | Phase::PushUp | Phase::Knees => elapsed >= ramp,
             Phase::AllFours => elapsed >= ramp && s.com_height > 0.35,
             Phase::Crouch => {
                 let all_feet = s.feet_on_ground.iter().all(|&f| f);
@@ -486,8 +620,9 @@ impl GetUpController {
 fn next_phase(phase: Phase) -> Option<Phase> {
     match phase {
         Phase::Roll => Some(Phase::Flatten),
-        Phase::Flatten => Some(Phase::Hands),
-        Phase::Hands => Some(Phase::PushUp),
+        Phase::Flatten => Some(Phase::Knees),
+        Phase::Knees => Some(Phase::Hands),
+        Phase::Hands => Some(Phase::AllFours),
         Phase::PushUp => Some(Phase::AllFours),
         Phase::AllFours => Some(Phase::Crouch),
         Phase::Crouch => Some(Phase::Rise),
@@ -551,8 +686,10 @@ impl Controller for GetUpController {
             let stiffness = p.stiffness_scale * g * m * l;
             let damping = 2.0 * p.damping_ratio * (stiffness * m * l * l).sqrt();
             let name = &c.part_names[pb];
+            let end = (0..c.joints.len()).find(|&k| c.joint_parts[k].0 == pb);
             self.joints.push(Driven {
                 role: role_of(name),
+                end,
                 right: name.ends_with("_r"),
                 stiffness,
                 damping,
@@ -605,18 +742,26 @@ impl Controller for GetUpController {
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
         for j in 0..self.joints.len() {
             let d = self.joints[j];
+            let aim = sp.aim.iter().find(|(r, _)| *r == d.role).map(|a| a.1);
             let key = sp.pose.target(d.role, d.right);
             let target = d.from.slerp(key, blend).normalize();
+            // An aimed joint's drive only damps: the explicit torque sets where it goes.
+            let (stiffness, damping) = match aim {
+                Some(_) => (0.0, 0.1 * d.damping),
+                None => (d.stiffness, d.damping),
+            };
             let drive = OrientationDrive {
                 target,
                 target_angular_velocity: Vec3::ZERO,
-                spring: Spring::Stiffness {
-                    stiffness: d.stiffness,
-                    damping: d.damping,
-                },
+                spring: Spring::Stiffness { stiffness, damping },
                 max_torque: d.cap,
             };
             ctx.set_orientation_drive(j, Some(drive))?;
+            if let Some(dir) = aim {
+                self.aim_bone(ctx, j, dir)?;
+            } else if d.role == Role::Shoulder {
+                self.hold_shoulder(ctx, j, target)?;
+            }
         }
         if let Some(pitch) = sp.pitch_deg {
             let pitch = self.pitch_from + (pitch.to_radians() - self.pitch_from) * blend;
