@@ -127,8 +127,10 @@ pub enum Phase {
     Knees,
     /// Hands and knees under the body, the trunk lifted (all fours).
     AllFours,
-    /// From all fours back onto the feet: a deep squat with the hands still down.
-    Crouch,
+    /// From all fours the knees straighten: hips up, hands and feet on the ground (a pike).
+    Pike,
+    /// The arms push the body back until the COM is over the feet (a forward fold).
+    Fold,
     /// Legs and trunk straightened with the COM kept over the feet.
     Rise,
     /// Standing still until the standing conditions hold.
@@ -152,6 +154,9 @@ struct KeyPose {
 /// What a phase holds and how long it ramps to it.
 struct PhaseSpec {
     pose: KeyPose,
+    /// The pose of the side that is higher at the phase's start, when it differs (a roll:
+    /// the upper leg and arm cross over the body).
+    upper_side: Option<KeyPose>,
     /// The trunk's pitch above the horizontal at the end of the ramp (degrees; 0 face
     /// down, head towards the heading; 90 upright), held by torques across the hips and
     /// shoulders; `None`: the trunk is left to the joints.
@@ -167,16 +172,29 @@ struct PhaseSpec {
 
 fn spec(phase: Phase) -> PhaseSpec {
     match phase {
+        // The lower side's arm goes overhead out of the way, the upper side's knee and arm
+        // cross over the body and pull it round.
         Phase::Roll => PhaseSpec {
-            pitch_deg: None,
+            pitch_deg: Some(0.0),
             aim: &[],
-            pose: KeyPose::default(),
+            upper_side: Some(KeyPose {
+                shoulder: [0.0, -110.0, 0.0],
+                elbow: [0.0, -20.0, 0.0],
+                hip: [0.0, -70.0, -25.0],
+                knee: [0.0, 90.0, 0.0],
+                ..Default::default()
+            }),
+            pose: KeyPose {
+                shoulder: [0.0, 0.0, 80.0],
+                ..Default::default()
+            },
             ramp_s: 0.8,
             timeout_s: 2.0,
         },
         Phase::Flatten => PhaseSpec {
             pitch_deg: Some(0.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 hip: [0.0, 0.0, 10.0],
                 ..Default::default()
@@ -187,6 +205,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         Phase::Hands => PhaseSpec {
             pitch_deg: Some(10.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 shoulder: [0.0, 0.0, 0.0],
                 elbow: [0.0, -90.0, 0.0],
@@ -201,6 +220,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         Phase::PushUp => PhaseSpec {
             pitch_deg: Some(30.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 shoulder: [0.0, -60.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -215,6 +235,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         Phase::Knees => PhaseSpec {
             pitch_deg: Some(-20.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 elbow: [0.0, -90.0, 0.0],
                 hip: [0.0, -90.0, 15.0],
@@ -228,6 +249,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         Phase::AllFours => PhaseSpec {
             pitch_deg: Some(0.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 shoulder: [0.0, -80.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -239,16 +261,33 @@ fn spec(phase: Phase) -> PhaseSpec {
             ramp_s: 1.0,
             timeout_s: 2.0,
         },
-        Phase::Crouch => PhaseSpec {
-            pitch_deg: Some(15.0),
+        Phase::Pike => PhaseSpec {
+            pitch_deg: Some(-20.0),
             aim: &[],
+            upper_side: None,
+            pose: KeyPose {
+                shoulder: [0.0, -110.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -110.0, 10.0],
+                knee: [0.0, 10.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 1.0,
+            timeout_s: 2.0,
+        },
+        Phase::Fold => PhaseSpec {
+            pitch_deg: Some(-30.0),
+            aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 shoulder: [0.0, -90.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -115.0, 0.0],
-                knee: [0.0, 130.0, 0.0],
-                ankle: [0.0, -20.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
+                hip: [0.0, -100.0, 10.0],
+                knee: [0.0, 5.0, 0.0],
+                ankle: [0.0, 20.0, 0.0],
+                neck: [0.0, 30.0, 0.0],
                 ..Default::default()
             },
             ramp_s: 1.0,
@@ -257,6 +296,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         Phase::Rise => PhaseSpec {
             pitch_deg: Some(90.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 shoulder: [0.0, 0.0, -75.0],
                 elbow: [0.0, -10.0, 0.0],
@@ -268,6 +308,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         Phase::Stand => PhaseSpec {
             pitch_deg: Some(90.0),
             aim: &[],
+            upper_side: None,
             pose: KeyPose {
                 shoulder: [0.0, 0.0, -75.0],
                 elbow: [0.0, -10.0, 0.0],
@@ -406,6 +447,10 @@ pub struct GetUpController {
     heading: Vec2,
     /// Trunk pitch at the phase's start (rad).
     pitch_from: f32,
+    /// Trunk roll from face down at the phase's start (rad), signed the way it rolls.
+    roll_from: f32,
+    /// Whether the right side was the higher at the phase's start.
+    right_up: bool,
     standing_since: Option<f32>,
     failed: bool,
 }
@@ -424,6 +469,8 @@ impl GetUpController {
             phase_start: 0.0,
             heading: Vec2::Y,
             pitch_from: 0.0,
+            roll_from: 0.0,
+            right_up: false,
             standing_since: None,
             failed: false,
         })
@@ -461,20 +508,42 @@ impl GetUpController {
         eprintln!("PHASE {:?} at {:.2}", phase, s.time); // PROBE
         self.phase = Some(phase);
         self.phase_start = s.time;
-        self.pitch_from = Self::pelvis_axes(ctx).map_or(0.0, |(_, up)| up.y.clamp(-1.0, 1.0).asin());
+        let axes = Self::pelvis_axes(ctx).unwrap_or((-Vec3::Y, Vec3::X));
+        self.pitch_from = axes.1.y.clamp(-1.0, 1.0).asin();
+        // How far the front is turned from face down about the heading (signed): a supine
+        // body rolls back through the shorter way.
+        let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
+        let f = axes.0 - h * axes.0.dot(h);
+        let a = (-Vec3::Y).cross(f).dot(h).atan2(-f.y);
+        // The body's left (up x forward): it rolls towards its lower side; a positive roll
+        // turns it to the right.
+        let left = axes.1.cross(axes.0);
+        self.right_up = left.y < 0.0;
+        let towards_left = self.right_up;
+        self.roll_from = match (towards_left, a > 0.0) {
+            (true, true) => a - std::f32::consts::TAU,
+            (false, false) => a + std::f32::consts::TAU,
+            _ => a,
+        };
         self.standing_since = None;
     }
 
     /// Turns the trunk towards `pitch` (rad above the horizontal along the heading, no
     /// roll) by a world-frame PD torque on the pelvis, reacted across the hips, and the same
     /// on the chest, reacted across the shoulders: the limbs braced on the ground carry it.
-    fn hold_trunk(&self, ctx: &mut ControlContext, pitch: f32) -> Result<(), ControllerError> {
+    fn hold_trunk(
+        &self,
+        ctx: &mut ControlContext,
+        pitch: f32,
+        roll: f32,
+    ) -> Result<(), ControllerError> {
         let c = ctx.character();
         let s = ctx.state();
         let (forward, up) = Self::pelvis_axes(ctx)?;
         let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
         let want_up = h * pitch.cos() + Vec3::Y * pitch.sin();
-        let want_forward = -Vec3::Y * pitch.cos() + h * pitch.sin();
+        let want_forward = Quat::from_axis_angle(want_up, roll)
+            * (-Vec3::Y * pitch.cos() + h * pitch.sin());
         let error = (frame_rotation(want_up, want_forward)
             * frame_rotation(up, forward).inverse())
         .to_scaled_axis();
@@ -607,9 +676,10 @@ impl GetUpController {
             }
             Phase::Flatten | Phase::Hands | Phase::PushUp | Phase::Knees => elapsed >= ramp,
             Phase::AllFours => elapsed >= ramp && s.com_height > 0.35,
-            Phase::Crouch => {
+            Phase::Pike => elapsed >= ramp,
+            Phase::Fold => {
                 let all_feet = s.feet_on_ground.iter().all(|&f| f);
-                elapsed >= ramp && all_feet && s.com_to_support_edge > -0.05
+                all_feet && s.com_to_support_edge > 0.0
             }
             Phase::Rise => elapsed >= ramp,
             Phase::Stand => false,
@@ -624,8 +694,9 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
         Phase::PushUp => Some(Phase::AllFours),
-        Phase::AllFours => Some(Phase::Crouch),
-        Phase::Crouch => Some(Phase::Rise),
+        Phase::AllFours => Some(Phase::Pike),
+        Phase::Pike => Some(Phase::Fold),
+        Phase::Fold => Some(Phase::Rise),
         Phase::Rise => Some(Phase::Stand),
         Phase::Stand => None,
     }
@@ -743,7 +814,11 @@ impl Controller for GetUpController {
         for j in 0..self.joints.len() {
             let d = self.joints[j];
             let aim = sp.aim.iter().find(|(r, _)| *r == d.role).map(|a| a.1);
-            let key = sp.pose.target(d.role, d.right);
+            let pose = match sp.upper_side {
+                Some(upper) if d.right == self.right_up => upper,
+                _ => sp.pose,
+            };
+            let key = pose.target(d.role, d.right);
             let target = d.from.slerp(key, blend).normalize();
             // An aimed joint's drive only damps: the explicit torque sets where it goes.
             let (stiffness, damping) = match aim {
@@ -765,7 +840,12 @@ impl Controller for GetUpController {
         }
         if let Some(pitch) = sp.pitch_deg {
             let pitch = self.pitch_from + (pitch.to_radians() - self.pitch_from) * blend;
-            self.hold_trunk(ctx, pitch)?;
+            let roll = if phase == Phase::Roll {
+                self.roll_from * (1.0 - blend)
+            } else {
+                0.0
+            };
+            self.hold_trunk(ctx, pitch, roll)?;
         }
         Ok(())
     }
