@@ -112,8 +112,12 @@ pub enum Lying {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Phase {
-    /// Supine: roll over onto the front.
+    /// Supine: the higher side's knee drawn up (its foot planted), its arm across the
+    /// chest.
     Roll,
+    /// The planted foot pushes (hip extension) and the arm reaches across: the body rolls
+    /// over its lower side onto the front.
+    RollOver,
     /// Prone: limbs laid out straight (arms out to the sides, legs a little apart), the
     /// trunk turned face down: every fall starts the rest of the sequence from here.
     Flatten,
@@ -166,6 +170,8 @@ struct PhaseSpec {
     /// `(left, up, heading)` (the body's left at its heading, world up, the heading; the
     /// right side mirrors `left`), turned by an explicit PD torque across the joint.
     aim: &'static [(Role, [f32; 3])],
+    /// Aims of the higher side only (it replaces `aim` there).
+    upper_aim: &'static [(Role, [f32; 3])],
     ramp_s: f32,
     timeout_s: f32,
 }
@@ -175,15 +181,34 @@ fn spec(phase: Phase) -> PhaseSpec {
         // The lower side's arm goes overhead out of the way, the upper side's knee and arm
         // cross over the body and pull it round.
         Phase::Roll => PhaseSpec {
-            pitch_deg: Some(0.0),
+            pitch_deg: None,
+            aim: &[],
+            upper_side: Some(KeyPose {
+                hip: [0.0, -45.0, 0.0],
+                knee: [0.0, 100.0, 0.0],
+                ..Default::default()
+            }),
+            upper_aim: &[],
+            pose: KeyPose {
+                shoulder: [0.0, 0.0, 80.0],
+                ..Default::default()
+            },
+            ramp_s: 0.6,
+            timeout_s: 2.0,
+        },
+        // The lower side's arm lies overhead out of the way; the higher side pushes off
+        // with its planted foot and reaches across.
+        Phase::RollOver => PhaseSpec {
+            pitch_deg: None,
             aim: &[],
             upper_side: Some(KeyPose {
                 shoulder: [0.0, -110.0, 0.0],
                 elbow: [0.0, -20.0, 0.0],
-                hip: [0.0, -70.0, -25.0],
+                hip: [0.0, -60.0, -30.0],
                 knee: [0.0, 90.0, 0.0],
                 ..Default::default()
             }),
+            upper_aim: &[(Role::Hip, [-1.0, -0.5, 0.4]), (Role::Shoulder, [0.3, -1.0, 0.0])],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, 80.0],
                 ..Default::default()
@@ -195,17 +220,19 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(0.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 hip: [0.0, 0.0, 10.0],
                 ..Default::default()
             },
-            ramp_s: 0.6,
+            ramp_s: 1.0,
             timeout_s: 2.0,
         },
         Phase::Hands => PhaseSpec {
             pitch_deg: Some(10.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, 0.0],
                 elbow: [0.0, -90.0, 0.0],
@@ -221,6 +248,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(30.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -60.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -236,6 +264,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(-20.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 elbow: [0.0, -90.0, 0.0],
                 hip: [0.0, -90.0, 15.0],
@@ -250,6 +279,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(0.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -80.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -265,6 +295,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(-20.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -110.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -281,6 +312,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(-30.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -90.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -297,6 +329,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(90.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, -75.0],
                 elbow: [0.0, -10.0, 0.0],
@@ -309,6 +342,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(90.0),
             aim: &[],
             upper_side: None,
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, -75.0],
                 elbow: [0.0, -10.0, 0.0],
@@ -525,6 +559,7 @@ impl GetUpController {
             (false, false) => a + std::f32::consts::TAU,
             _ => a,
         };
+        eprintln!("ROLL right_up {} roll_from {:.2} a {:.2}", self.right_up, self.roll_from, a); // PROBE
         self.standing_since = None;
     }
 
@@ -582,7 +617,13 @@ impl GetUpController {
         let c = ctx.character();
         let s = ctx.state();
         let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
-        let left = Vec3::Y.cross(h);
+        // The body's own left (up x forward of the pelvis) along the ground: a supine body's
+        // left is the prone body's right.
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        let l = up.cross(forward);
+        let left = Vec3::new(l.x, 0.0, l.z)
+            .try_normalize()
+            .unwrap_or(Vec3::Y.cross(h));
         let side = if d.right { -1.0 } else { 1.0 };
         let want = (left * dir[0] * side + Vec3::Y * dir[1] + h * dir[2]).normalize_or_zero();
         let pivot = anchor(ctx, j)?;
@@ -665,17 +706,36 @@ impl GetUpController {
             && s.com_velocity.length() < 0.2
     }
 
+    /// Height of a part's centre of mass above the ground under the character (m); 0 for
+    /// a part it lacks.
+    fn height(&self, ctx: &ControlContext, part: &str) -> f32 {
+        let s = ctx.state();
+        let ground = s.com.y - s.com_height;
+        ctx.character()
+            .part(part)
+            .map_or(0.0, |k| s.body_coms[k].y - ground)
+    }
+
     /// The measured condition that ends `phase`.
     fn phase_done(&self, ctx: &ControlContext, phase: Phase, elapsed: f32) -> bool {
         let s = ctx.state();
         let ramp = spec(phase).ramp_s;
         match phase {
-            Phase::Roll => {
+            Phase::Roll => elapsed >= ramp,
+            Phase::RollOver => {
                 elapsed >= ramp
                     && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < -0.3)
             }
-            Phase::Flatten | Phase::Hands | Phase::PushUp | Phase::Knees => elapsed >= ramp,
-            Phase::AllFours => elapsed >= ramp && s.com_height > 0.35,
+            Phase::Flatten | Phase::PushUp => elapsed >= ramp,
+            Phase::Knees | Phase::Hands => elapsed >= ramp,
+            Phase::AllFours => {
+                let c = ctx.character();
+                let trunk_free = ["pelvis", "spine", "chest", "head"].iter().all(|n| {
+                    c.part(n)
+                        .is_none_or(|k| !s.non_foot_contacts.contains(&k))
+                });
+                elapsed >= ramp && trunk_free && s.com_height > 0.3
+            }
             Phase::Pike => elapsed >= ramp,
             Phase::Fold => {
                 let all_feet = s.feet_on_ground.iter().all(|&f| f);
@@ -689,7 +749,8 @@ impl GetUpController {
 
 fn next_phase(phase: Phase) -> Option<Phase> {
     match phase {
-        Phase::Roll => Some(Phase::Flatten),
+        Phase::Roll => Some(Phase::RollOver),
+        Phase::RollOver => Some(Phase::Flatten),
         Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
@@ -793,7 +854,12 @@ impl Controller for GetUpController {
         };
         let now = ctx.state().time;
         let elapsed = now - self.phase_start;
-        if self.phase_done(ctx, phase, elapsed) {
+        let face_up = Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y > 0.3);
+        if phase == Phase::Flatten && face_up {
+            // It turned face up (a limb swung it over): roll back first.
+            self.enter(ctx, Phase::Roll);
+            phase = Phase::Roll;
+        } else if self.phase_done(ctx, phase, elapsed) {
             if let Some(next) = next_phase(phase) {
                 self.enter(ctx, next);
                 phase = next;
@@ -813,7 +879,12 @@ impl Controller for GetUpController {
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
         for j in 0..self.joints.len() {
             let d = self.joints[j];
-            let aim = sp.aim.iter().find(|(r, _)| *r == d.role).map(|a| a.1);
+            let aims = if sp.upper_side.is_some() && d.right == self.right_up {
+                sp.upper_aim
+            } else {
+                sp.aim
+            };
+            let aim = aims.iter().find(|(r, _)| *r == d.role).map(|a| a.1);
             let pose = match sp.upper_side {
                 Some(upper) if d.right == self.right_up => upper,
                 _ => sp.pose,
@@ -840,7 +911,7 @@ impl Controller for GetUpController {
         }
         if let Some(pitch) = sp.pitch_deg {
             let pitch = self.pitch_from + (pitch.to_radians() - self.pitch_from) * blend;
-            let roll = if phase == Phase::Roll {
+            let roll = if phase == Phase::RollOver {
                 self.roll_from * (1.0 - blend)
             } else {
                 0.0
