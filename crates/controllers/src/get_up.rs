@@ -69,7 +69,7 @@ impl Default for GetUpParams {
             settle_s: 0.3,
             max_time_s: 8.0,
             arm_hertz: 6.0,
-            aim_hertz: 4.0,
+            aim_hertz: 8.0,
             trunk_hertz: 2.0,
             trunk_radius: 0.3,
         }
@@ -118,6 +118,8 @@ pub enum Phase {
     /// The planted foot pushes (hip extension) and the arm reaches across: the body rolls
     /// over its lower side onto the front.
     RollOver,
+    /// Supine: curl up and sit (trunk upright, legs straight ahead on the ground).
+    SitUp,
     /// Prone: limbs laid out straight (arms out to the sides, legs a little apart), the
     /// trunk turned face down: every fall starts the rest of the sequence from here.
     Flatten,
@@ -198,23 +200,43 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         // The lower side's arm lies overhead out of the way; the higher side pushes off
         // with its planted foot and reaches across.
+        // On the side: the higher side's knee and hand go down in front of the body and
+        // pull it over onto its front; the lower arm goes overhead out of the way.
         Phase::RollOver => PhaseSpec {
-            pitch_deg: None,
+            pitch_deg: Some(-10.0),
             aim: &[],
             upper_side: Some(KeyPose {
-                shoulder: [0.0, -110.0, 0.0],
-                elbow: [0.0, -20.0, 0.0],
-                hip: [0.0, -60.0, -30.0],
+                shoulder: [0.0, -90.0, 0.0],
+                elbow: [0.0, -30.0, 0.0],
+                hip: [0.0, -90.0, 10.0],
                 knee: [0.0, 90.0, 0.0],
                 ..Default::default()
             }),
-            upper_aim: &[(Role::Hip, [-1.0, -0.5, 0.4]), (Role::Shoulder, [0.3, -1.0, 0.0])],
+            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, 0.0, 80.0],
+                hip: [0.0, -45.0, 0.0],
+                knee: [0.0, 90.0, 0.0],
                 ..Default::default()
             },
             ramp_s: 0.8,
             timeout_s: 2.0,
+        },
+        Phase::SitUp => PhaseSpec {
+            pitch_deg: Some(80.0),
+            aim: &[],
+            upper_side: None,
+            upper_aim: &[],
+            pose: KeyPose {
+                spine: [0.0, -40.0, 0.0],
+                chest: [0.0, -40.0, 0.0],
+                neck: [0.0, -25.0, 0.0],
+                shoulder: [0.0, -90.0, -30.0],
+                hip: [0.0, -80.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 1.0,
+            timeout_s: 2.5,
         },
         Phase::Flatten => PhaseSpec {
             pitch_deg: Some(0.0),
@@ -586,13 +608,17 @@ impl GetUpController {
         let inertia = s.mass * self.params.trunk_radius * self.params.trunk_radius;
         let w = std::f32::consts::TAU * self.params.trunk_hertz;
         let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[pelvis].angular);
+        // While rolling only the higher side's limbs push on the ground (the lower side's
+        // lie under the body or out of the way).
+        let rolling = self.phase == Some(Phase::RollOver);
+        let pushes = |j: usize| !rolling || self.joints[j].right == self.right_up;
         let hips: Vec<usize> = (0..self.joints.len())
-            .filter(|&j| self.joints[j].role == Role::Hip)
+            .filter(|&j| self.joints[j].role == Role::Hip && pushes(j))
             .collect();
         let shoulders: Vec<usize> = (0..self.joints.len())
-            .filter(|&j| self.joints[j].role == Role::Shoulder)
+            .filter(|&j| self.joints[j].role == Role::Shoulder && pushes(j))
             .collect();
-        for (set, share) in [(&hips, 1.0f32), (&shoulders, 0.0)] {
+        for (set, share) in [(&hips, 0.5f32), (&shoulders, 0.5)] {
             for &j in set {
                 let t = -torque * share / set.len() as f32;
                 ctx.add_joint_torque(j, t.clamp_length_max(self.joints[j].cap))?;
@@ -722,6 +748,10 @@ impl GetUpController {
         let ramp = spec(phase).ramp_s;
         match phase {
             Phase::Roll => elapsed >= ramp,
+            Phase::SitUp => {
+                elapsed >= ramp
+                    && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < 0.5)
+            }
             Phase::RollOver => {
                 elapsed >= ramp
                     && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < -0.3)
@@ -749,8 +779,9 @@ impl GetUpController {
 
 fn next_phase(phase: Phase) -> Option<Phase> {
     match phase {
+        Phase::SitUp => Some(Phase::RollOver),
         Phase::Roll => Some(Phase::RollOver),
-        Phase::RollOver => Some(Phase::Flatten),
+        Phase::RollOver => Some(Phase::Knees),
         Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
@@ -842,7 +873,7 @@ impl Controller for GetUpController {
         self.failed = false;
         let first = match lying {
             Lying::Prone => Phase::Flatten,
-            Lying::Supine => Phase::Roll,
+            Lying::Supine => Phase::SitUp,
         };
         self.enter(ctx, first);
         Ok(())
@@ -856,9 +887,9 @@ impl Controller for GetUpController {
         let elapsed = now - self.phase_start;
         let face_up = Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y > 0.3);
         if phase == Phase::Flatten && face_up {
-            // It turned face up (a limb swung it over): roll back first.
-            self.enter(ctx, Phase::Roll);
-            phase = Phase::Roll;
+            // It turned face up (a limb swung it over): curl onto the side first.
+            self.enter(ctx, Phase::SitUp);
+            phase = Phase::SitUp;
         } else if self.phase_done(ctx, phase, elapsed) {
             if let Some(next) = next_phase(phase) {
                 self.enter(ctx, next);
@@ -911,10 +942,12 @@ impl Controller for GetUpController {
         }
         if let Some(pitch) = sp.pitch_deg {
             let pitch = self.pitch_from + (pitch.to_radians() - self.pitch_from) * blend;
-            let roll = if phase == Phase::RollOver {
-                self.roll_from * (1.0 - blend)
+            // Every phase turns the trunk from where it was (its roll from face down) to
+            // face down along its ramp; sitting up faces the feet instead.
+            let roll = if phase == Phase::SitUp {
+                std::f32::consts::PI
             } else {
-                0.0
+                self.roll_from * (1.0 - blend)
             };
             self.hold_trunk(ctx, pitch, roll)?;
         }
