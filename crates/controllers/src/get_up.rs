@@ -70,7 +70,7 @@ impl Default for GetUpParams {
             max_time_s: 8.0,
             arm_hertz: 6.0,
             aim_hertz: 8.0,
-            trunk_hertz: 2.0,
+            trunk_hertz: 1.5,
             trunk_radius: 0.3,
         }
     }
@@ -133,10 +133,17 @@ pub enum Phase {
     Knees,
     /// Hands and knees under the body, the trunk lifted (all fours).
     AllFours,
-    /// From all fours the knees straighten: hips up, hands and feet on the ground (a pike).
-    Pike,
-    /// The arms push the body back until the COM is over the feet (a forward fold).
-    Fold,
+    /// From all fours the hips sit back towards the heels, the hands still down.
+    SitBack,
+    /// Sitting on the heels, the trunk rises upright.
+    Kneel,
+    /// The hips straighten: kneeling upright on the knees.
+    TallKneel,
+    /// From all fours the left foot steps forward beside the left hand (a kneeling lunge
+    /// on the hands).
+    StepOne,
+    /// The right foot follows: a squat on both feet with the hands still down.
+    StepTwo,
     /// Legs and trunk straightened with the COM kept over the feet.
     Rise,
     /// Standing still until the standing conditions hold.
@@ -313,38 +320,91 @@ fn spec(phase: Phase) -> PhaseSpec {
             ramp_s: 1.0,
             timeout_s: 2.0,
         },
-        Phase::Pike => PhaseSpec {
-            pitch_deg: Some(-20.0),
+        Phase::SitBack => PhaseSpec {
+            pitch_deg: Some(-5.0),
             aim: &[],
             upper_side: None,
             upper_aim: &[],
             pose: KeyPose {
-                shoulder: [0.0, -110.0, 0.0],
+                shoulder: [0.0, -120.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -110.0, 10.0],
-                knee: [0.0, 10.0, 0.0],
-                ankle: [0.0, -20.0, 0.0],
+                hip: [0.0, -120.0, 15.0],
+                knee: [0.0, 135.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
             ramp_s: 1.0,
             timeout_s: 2.0,
         },
-        Phase::Fold => PhaseSpec {
-            pitch_deg: Some(-30.0),
+        Phase::Kneel => PhaseSpec {
+            pitch_deg: Some(80.0),
             aim: &[],
             upper_side: None,
             upper_aim: &[],
             pose: KeyPose {
-                shoulder: [0.0, -90.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -100.0, 10.0],
-                knee: [0.0, 5.0, 0.0],
-                ankle: [0.0, 20.0, 0.0],
-                neck: [0.0, 30.0, 0.0],
+                shoulder: [0.0, -30.0, -60.0],
+                elbow: [0.0, -10.0, 0.0],
+                hip: [0.0, -80.0, 15.0],
+                knee: [0.0, 135.0, 0.0],
                 ..Default::default()
             },
             ramp_s: 1.0,
+            timeout_s: 2.0,
+        },
+        Phase::TallKneel => PhaseSpec {
+            pitch_deg: Some(85.0),
+            aim: &[],
+            upper_side: None,
+            upper_aim: &[],
+            pose: KeyPose {
+                shoulder: [0.0, -30.0, -60.0],
+                elbow: [0.0, -10.0, 0.0],
+                hip: [0.0, 0.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 1.0,
+            timeout_s: 2.0,
+        },
+        Phase::StepOne => PhaseSpec {
+            pitch_deg: Some(0.0),
+            aim: &[],
+            upper_side: Some(KeyPose {
+                shoulder: [0.0, -80.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -115.0, 10.0],
+                knee: [0.0, 130.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            }),
+            upper_aim: &[],
+            pose: KeyPose {
+                shoulder: [0.0, -80.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 0.7,
+            timeout_s: 2.0,
+        },
+        Phase::StepTwo => PhaseSpec {
+            pitch_deg: Some(10.0),
+            aim: &[],
+            upper_side: None,
+            upper_aim: &[],
+            pose: KeyPose {
+                shoulder: [0.0, -80.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -115.0, 10.0],
+                knee: [0.0, 130.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            ramp_s: 0.7,
             timeout_s: 2.0,
         },
         Phase::Rise => PhaseSpec {
@@ -561,7 +621,13 @@ impl GetUpController {
         for (j, d) in self.joints.iter_mut().enumerate() {
             d.from = s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative);
         }
-        eprintln!("PHASE {:?} at {:.2}", phase, s.time); // PROBE
+        {
+            let c = ctx.character();
+            let f = Self::pelvis_axes(ctx).map(|a| a.0.y).unwrap_or(0.0);
+            let h = |n: &str| c.part(n).map_or(0.0, |k| s.body_coms[k].y);
+            let touch: Vec<&str> = s.non_foot_contacts.iter().map(|&k| c.part_names[k].as_str()).collect();
+            eprintln!("PHASE {:?} at {:.2} fwd.y {:.2} pelvis {:.2} chest {:.2} head {:.2} feet {:?} {:?}", phase, s.time, f, h("pelvis"), h("chest"), h("head"), s.feet_on_ground, touch); // PROBE
+        }
         self.phase = Some(phase);
         self.phase_start = s.time;
         let axes = Self::pelvis_axes(ctx).unwrap_or((-Vec3::Y, Vec3::X));
@@ -574,7 +640,8 @@ impl GetUpController {
         // The body's left (up x forward): it rolls towards its lower side; a positive roll
         // turns it to the right.
         let left = axes.1.cross(axes.0);
-        self.right_up = left.y < 0.0;
+        // The feet step forward left first (the "upper side" of a step is the stepping one).
+        self.right_up = phase != Phase::StepOne && left.y < 0.0;
         let towards_left = self.right_up;
         self.roll_from = match (towards_left, a > 0.0) {
             (true, true) => a - std::f32::consts::TAU,
@@ -766,8 +833,10 @@ impl GetUpController {
                 });
                 elapsed >= ramp && trunk_free && s.com_height > 0.3
             }
-            Phase::Pike => elapsed >= ramp,
-            Phase::Fold => {
+            Phase::SitBack | Phase::Kneel => elapsed >= ramp,
+            Phase::TallKneel => false,
+            Phase::StepOne => elapsed >= ramp,
+            Phase::StepTwo => {
                 let all_feet = s.feet_on_ground.iter().all(|&f| f);
                 all_feet && s.com_to_support_edge > 0.0
             }
@@ -786,9 +855,12 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
         Phase::PushUp => Some(Phase::AllFours),
-        Phase::AllFours => Some(Phase::Pike),
-        Phase::Pike => Some(Phase::Fold),
-        Phase::Fold => Some(Phase::Rise),
+        Phase::AllFours => Some(Phase::SitBack),
+        Phase::SitBack => Some(Phase::Kneel),
+        Phase::Kneel => Some(Phase::TallKneel),
+        Phase::TallKneel => Some(Phase::StepOne),
+        Phase::StepOne => Some(Phase::StepTwo),
+        Phase::StepTwo => Some(Phase::Rise),
         Phase::Rise => Some(Phase::Stand),
         Phase::Stand => None,
     }
@@ -886,7 +958,11 @@ impl Controller for GetUpController {
         let now = ctx.state().time;
         let elapsed = now - self.phase_start;
         let face_up = Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y > 0.3);
-        if phase == Phase::Flatten && face_up {
+        let prone_phase = matches!(
+            phase,
+            Phase::Flatten | Phase::Knees | Phase::Hands | Phase::AllFours
+        );
+        if prone_phase && face_up {
             // It turned face up (a limb swung it over): curl onto the side first.
             self.enter(ctx, Phase::SitUp);
             phase = Phase::SitUp;
