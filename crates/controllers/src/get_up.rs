@@ -210,7 +210,7 @@ fn spec(phase: Phase) -> PhaseSpec {
         // On the side: the higher side's knee and hand go down in front of the body and
         // pull it over onto its front; the lower arm goes overhead out of the way.
         Phase::RollOver => PhaseSpec {
-            pitch_deg: Some(-10.0),
+            pitch_deg: None,
             aim: &[],
             upper_side: Some(KeyPose {
                 shoulder: [0.0, -90.0, 0.0],
