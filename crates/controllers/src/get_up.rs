@@ -1,28 +1,40 @@
 //! The get-up controller: from lying on the ground, face down (prone) or face up (supine),
-//! back to standing, then it hands the body to balance.
+//! onto hands and knees. This module owns [`GetUpController`], its [`GetUpParams`], and the
+//! key poses of its phases.
+//!
+//! **How far it gets**: to all fours (hands and knees under the body, the trunk off the
+//! ground), measured in `tests/get_up.rs`. It does not yet stand up and hand over to
+//! balance: every rise from all fours tried so far failed on this rig (see the README's
+//! notes on issue 8), so after all fours it holds the pose and fails at `max_time_s`, and
+//! the supervisor gives the body back to the ragdoll.
 //!
 //! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
 //!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
-//!   0.1; balance and the protective fall do not bid on a lying body).
-//! - **Prone or supine** is read at activation from the pelvis's forward axis (the joint
-//!   frame's Z on the pelvis, the model's forward at the bind pose) against the world up.
-//!   A supine body first rolls over to prone; a body on its side counts as whichever way its
-//!   pelvis faces.
-//! - **Phases**: a sequence of key poses (joint angles in the limits file's convention, the
-//!   right side mirrored), each reached by ramping every joint's target from where it was at
-//!   the phase's start (a smoothstep over the phase's `ramp`), held by implicit orientation
-//!   drives of absolute stiffness `stiffness_scale * g * max(m l)` over the joint's two
-//!   sides (the heavier side's mass times its COM's lever about the joint: the load it may
-//!   have to lift when the other side rests on the ground), torque-capped at human strength.
-//!   A phase ends when its exit condition is measured (contacts, heights, the COM over the
-//!   feet) or fails at its timeout.
-//! - **Rise**: in the last phases the COM is kept over the feet by the hips and ankles (the
-//!   commanded hip angle leans the trunk forward by the COM's horizontal offset behind the
-//!   feet' centre, and explicit ankle torques as the balance controller applies them).
-//! - **Succeeds** once standing: both feet on the ground and nothing else, the trunk upright,
-//!   the COM over the support polygon and slow for `settle_s`; the supervisor's next round
-//!   then finds balance's preconditions met. **Fails** when a phase times out or
-//!   `max_time_s` passes.
+//!   0.1; balance and the protective fall do not bid on a lying body). A standing body
+//!   never draws a bid.
+//! - **Prone or supine** is read from the pelvis's forward axis (the spine joint's frame Z
+//!   on the pelvis: the model's forward at the bind pose) against the world up: below the
+//!   horizontal is prone.
+//! - **Phases** (each a key pose in the limits file's joint angles, the right side
+//!   mirrored, reached by ramping every joint's target from where it was at the phase's
+//!   start with a smoothstep over the phase's ramp): prone: `Flatten` (limbs laid out, the
+//!   trunk turned face down) -> `Knees` (knees drawn under the hips: the pelvis lifts) ->
+//!   `Hands` (forearms down beside the chest) -> `AllFours` (straight arms). Supine:
+//!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
+//!   side's knee and hand go down in front and pull it over) -> `Knees` ... A body that
+//!   turns face up in a prone phase starts again from `SitUp`.
+//! - **Joints** are held by implicit orientation drives of absolute stiffness
+//!   `stiffness_scale * g * m * l` (m l: mass times COM lever of the heavier side of the
+//!   joint, the load it may have to lift when the other side rests on the ground), damped
+//!   about `m l^2`, torque-capped at human strength.
+//! - **Explicit torques** where a drive cannot: the shoulders by a PD between upper arm and
+//!   chest (the clavicle between them is too light: its drive, capped by the solver on the
+//!   clavicle's own inertia, gave way under the arm's push); the trunk's orientation (pitch
+//!   towards the phase's target along the heading, no roll) by a world-frame PD on the
+//!   whole body's inertia `m r^2`, applied to the pelvis across the hips and to the chest
+//!   across the shoulders, so the limbs braced on the ground carry it. Internal torques
+//!   only: no force from outside the character.
+//! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`.
 
 use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{OrientationDrive, Spring};
@@ -36,7 +48,8 @@ use crate::error::{ControllerError, check_params};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GetUpParams {
-    /// It bids only when the COM is lower than this (m): lying, not crouching or standing.
+    /// It bids only when the COM is lower than this (m): lying, not crouching or standing
+    /// (a standing COM is at 1.0 m on the shipped humanoid).
     pub max_com_height: f32,
     /// It bids only when the COM is slower than this (m/s).
     pub rest_speed: f32,
@@ -44,19 +57,14 @@ pub struct GetUpParams {
     pub stiffness_scale: f32,
     /// Damping ratio of the drives (about the heavier side's inertia `m l^2`).
     pub damping_ratio: f32,
-    /// How long the standing conditions must hold before it succeeds (s).
-    pub settle_s: f32,
-    /// Longest a get-up may take before it fails (s).
-    pub max_time_s: f32,
     /// Natural frequency of the shoulders' explicit hold (Hz).
     pub arm_hertz: f32,
-    /// Natural frequency of the aimed limb segments (Hz).
-    pub aim_hertz: f32,
     /// Natural frequency of the trunk's orientation hold (Hz).
     pub trunk_hertz: f32,
-    /// Radius of gyration of the whole body about the trunk's pivot, for the trunk hold's
-    /// inertia `m r^2` (m).
+    /// Radius of gyration of the whole body for the trunk hold's inertia `m r^2` (m).
     pub trunk_radius: f32,
+    /// Longest a get-up may take before it fails (s).
+    pub max_time_s: f32,
 }
 
 impl Default for GetUpParams {
@@ -66,12 +74,10 @@ impl Default for GetUpParams {
             rest_speed: 0.2,
             stiffness_scale: 3.0,
             damping_ratio: 0.3,
-            settle_s: 0.3,
-            max_time_s: 8.0,
             arm_hertz: 6.0,
-            aim_hertz: 8.0,
             trunk_hertz: 1.5,
             trunk_radius: 0.3,
+            max_time_s: 8.0,
         }
     }
 }
@@ -83,22 +89,20 @@ impl GetUpParams {
             &[
                 ("max_com_height", self.max_com_height),
                 ("stiffness_scale", self.stiffness_scale),
-                ("max_time_s", self.max_time_s),
                 ("arm_hertz", self.arm_hertz),
-                ("aim_hertz", self.aim_hertz),
                 ("trunk_hertz", self.trunk_hertz),
                 ("trunk_radius", self.trunk_radius),
+                ("max_time_s", self.max_time_s),
             ],
             &[
                 ("rest_speed", self.rest_speed),
                 ("damping_ratio", self.damping_ratio),
-                ("settle_s", self.settle_s),
             ],
         )
     }
 }
 
-/// Which way the body lies.
+/// Which way the body lay when the get-up began.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Lying {
@@ -108,50 +112,31 @@ pub enum Lying {
     Supine,
 }
 
-/// The phases of a get-up, in order.
+/// The phases of a get-up (see the module documentation for their order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Phase {
-    /// Supine: the higher side's knee drawn up (its foot planted), its arm across the
-    /// chest.
-    Roll,
-    /// The planted foot pushes (hip extension) and the arm reaches across: the body rolls
-    /// over its lower side onto the front.
-    RollOver,
-    /// Supine: curl up and sit (trunk upright, legs straight ahead on the ground).
+    /// Supine: curl up as in a sit-up; the curl tips the body onto its side.
     SitUp,
+    /// On the side: the higher side's knee and hand go down in front of the body and pull
+    /// it over onto its front; the lower arm goes overhead out of the way.
+    RollOver,
     /// Prone: limbs laid out straight (arms out to the sides, legs a little apart), the
-    /// trunk turned face down: every fall starts the rest of the sequence from here.
+    /// trunk turned face down.
     Flatten,
-    /// The arms out to the sides, elbows bent so that the forearms stand on the
-    /// ground beside the chest.
-    Hands,
-    /// The arms push the chest off the ground, legs straight.
-    PushUp,
     /// The knees drawn under the hips (the pelvis lifts on them), forearms down beside the
     /// chest.
     Knees,
-    /// Hands and knees under the body, the trunk lifted (all fours).
+    /// Forearms upright beside the chest (elbows bent 90 degrees, upper arms out).
+    Hands,
+    /// Straight arms: hands and knees under the body, the trunk off the ground. The last
+    /// phase: it is held.
     AllFours,
-    /// From all fours the hips sit back towards the heels, the hands still down.
-    SitBack,
-    /// Sitting on the heels, the trunk rises upright.
-    Kneel,
-    /// The hips straighten: kneeling upright on the knees.
-    TallKneel,
-    /// From all fours the left foot steps forward beside the left hand (a kneeling lunge
-    /// on the hands).
-    StepOne,
-    /// The right foot follows: a squat on both feet with the hands still down.
-    StepTwo,
-    /// Legs and trunk straightened with the COM kept over the feet.
-    Rise,
-    /// Standing still until the standing conditions hold.
-    Stand,
 }
 
 /// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
-/// convention for the left side; the right side mirrors twist and swing Z).
+/// convention for the left side; the right side mirrors twist and swing Z). Joints a pose
+/// does not name (clavicles, wrists, ankles unless set) are held at the bind pose.
 #[derive(Clone, Copy, Debug, Default)]
 struct KeyPose {
     spine: [f32; 3],
@@ -167,73 +152,19 @@ struct KeyPose {
 /// What a phase holds and how long it ramps to it.
 struct PhaseSpec {
     pose: KeyPose,
-    /// The pose of the side that is higher at the phase's start, when it differs (a roll:
-    /// the upper leg and arm cross over the body).
+    /// The pose of the side that was higher at the phase's start, when it differs.
     upper_side: Option<KeyPose>,
     /// The trunk's pitch above the horizontal at the end of the ramp (degrees; 0 face
-    /// down, head towards the heading; 90 upright), held by torques across the hips and
-    /// shoulders; `None`: the trunk is left to the joints.
+    /// down, head along the heading; 90 upright); `None`: the trunk is left to the joints.
     pitch_deg: Option<f32>,
-    /// Limb segments aimed in the world instead of held by their joint angle: the bone of
-    /// the joint of that role (from its joint to the next one down the limb) points along
-    /// `(left, up, heading)` (the body's left at its heading, world up, the heading; the
-    /// right side mirrors `left`), turned by an explicit PD torque across the joint.
-    aim: &'static [(Role, [f32; 3])],
-    /// Aims of the higher side only (it replaces `aim` there).
-    upper_aim: &'static [(Role, [f32; 3])],
     ramp_s: f32,
     timeout_s: f32,
 }
 
 fn spec(phase: Phase) -> PhaseSpec {
     match phase {
-        // The lower side's arm goes overhead out of the way, the upper side's knee and arm
-        // cross over the body and pull it round.
-        Phase::Roll => PhaseSpec {
-            pitch_deg: None,
-            aim: &[],
-            upper_side: Some(KeyPose {
-                hip: [0.0, -45.0, 0.0],
-                knee: [0.0, 100.0, 0.0],
-                ..Default::default()
-            }),
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, 0.0, 80.0],
-                ..Default::default()
-            },
-            ramp_s: 0.6,
-            timeout_s: 2.0,
-        },
-        // The lower side's arm lies overhead out of the way; the higher side pushes off
-        // with its planted foot and reaches across.
-        // On the side: the higher side's knee and hand go down in front of the body and
-        // pull it over onto its front; the lower arm goes overhead out of the way.
-        Phase::RollOver => PhaseSpec {
-            pitch_deg: None,
-            aim: &[],
-            upper_side: Some(KeyPose {
-                shoulder: [0.0, -90.0, 0.0],
-                elbow: [0.0, -30.0, 0.0],
-                hip: [0.0, -90.0, 10.0],
-                knee: [0.0, 90.0, 0.0],
-                ..Default::default()
-            }),
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, 0.0, 80.0],
-                hip: [0.0, -45.0, 0.0],
-                knee: [0.0, 90.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 0.8,
-            timeout_s: 2.0,
-        },
+        // Curled: spine and chest flexed, hips flexed, arms reaching forward.
         Phase::SitUp => PhaseSpec {
-            pitch_deg: Some(80.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
             pose: KeyPose {
                 spine: [0.0, -40.0, 0.0],
                 chest: [0.0, -40.0, 0.0],
@@ -242,73 +173,72 @@ fn spec(phase: Phase) -> PhaseSpec {
                 hip: [0.0, -80.0, 0.0],
                 ..Default::default()
             },
+            upper_side: None,
+            pitch_deg: Some(80.0),
             ramp_s: 1.0,
-            timeout_s: 2.5,
+            timeout_s: 2.0,
+        },
+        // No trunk hold here: measured, it disturbed the roll (backward falls reaching all
+        // fours 4 -> 5 of 10 without it, forward 8 -> 10).
+        Phase::RollOver => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, 0.0, 80.0],
+                hip: [0.0, -45.0, 0.0],
+                knee: [0.0, 90.0, 0.0],
+                ..Default::default()
+            },
+            upper_side: Some(KeyPose {
+                shoulder: [0.0, -90.0, 0.0],
+                elbow: [0.0, -30.0, 0.0],
+                hip: [0.0, -90.0, 10.0],
+                knee: [0.0, 90.0, 0.0],
+                ..Default::default()
+            }),
+            pitch_deg: None,
+            ramp_s: 0.8,
+            timeout_s: 2.0,
         },
         Phase::Flatten => PhaseSpec {
-            pitch_deg: Some(0.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
             pose: KeyPose {
                 hip: [0.0, 0.0, 10.0],
                 ..Default::default()
             },
+            upper_side: None,
+            pitch_deg: Some(0.0),
             ramp_s: 1.0,
+            timeout_s: 2.0,
+        },
+        // Knees apart (abducted 15 degrees) for a wider base: drawn together the body
+        // toppled onto its side.
+        Phase::Knees => PhaseSpec {
+            pose: KeyPose {
+                elbow: [0.0, -90.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            upper_side: None,
+            pitch_deg: Some(-20.0),
+            ramp_s: 0.8,
             timeout_s: 2.0,
         },
         Phase::Hands => PhaseSpec {
-            pitch_deg: Some(10.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
             pose: KeyPose {
-                shoulder: [0.0, 0.0, 0.0],
                 elbow: [0.0, -90.0, 0.0],
                 hip: [0.0, -90.0, 15.0],
                 knee: [0.0, 90.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
+            upper_side: None,
+            pitch_deg: Some(10.0),
             ramp_s: 0.6,
             timeout_s: 2.0,
         },
-        Phase::PushUp => PhaseSpec {
-            pitch_deg: Some(30.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, -60.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 0.8,
-            timeout_s: 2.0,
-        },
-        // Shoulders flexed 90 (the arms point out of the chest, at the ground), hips and
-        // knees at 90: a table on hands and knees.
-        Phase::Knees => PhaseSpec {
-            pitch_deg: Some(-20.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                elbow: [0.0, -90.0, 0.0],
-                hip: [0.0, -90.0, 15.0],
-                knee: [0.0, 90.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 0.8,
-            timeout_s: 2.0,
-        },
+        // Shoulders flexed 80 (the arms point out of the chest at the ground), elbows
+        // nearly straight, hips and knees at 90: a table on hands and knees.
         Phase::AllFours => PhaseSpec {
-            pitch_deg: Some(0.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
             pose: KeyPose {
                 shoulder: [0.0, -80.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
@@ -317,136 +247,34 @@ fn spec(phase: Phase) -> PhaseSpec {
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
-            ramp_s: 1.0,
-            timeout_s: 2.0,
-        },
-        Phase::SitBack => PhaseSpec {
-            pitch_deg: Some(-5.0),
-            aim: &[],
             upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, -120.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -120.0, 15.0],
-                knee: [0.0, 135.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 1.0,
-            timeout_s: 2.0,
-        },
-        Phase::Kneel => PhaseSpec {
-            pitch_deg: Some(80.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, -30.0, -60.0],
-                elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, -80.0, 15.0],
-                knee: [0.0, 135.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 1.0,
-            timeout_s: 2.0,
-        },
-        Phase::TallKneel => PhaseSpec {
-            pitch_deg: Some(85.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, -30.0, -60.0],
-                elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, 0.0, 15.0],
-                knee: [0.0, 90.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 1.0,
-            timeout_s: 2.0,
-        },
-        Phase::StepOne => PhaseSpec {
             pitch_deg: Some(0.0),
-            aim: &[],
-            upper_side: Some(KeyPose {
-                shoulder: [0.0, -80.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -115.0, 10.0],
-                knee: [0.0, 130.0, 0.0],
-                ankle: [0.0, -20.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            }),
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, -80.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -90.0, 15.0],
-                knee: [0.0, 90.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 0.7,
-            timeout_s: 2.0,
-        },
-        Phase::StepTwo => PhaseSpec {
-            pitch_deg: Some(10.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, -80.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -115.0, 10.0],
-                knee: [0.0, 130.0, 0.0],
-                ankle: [0.0, -20.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 0.7,
-            timeout_s: 2.0,
-        },
-        Phase::Rise => PhaseSpec {
-            pitch_deg: Some(90.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, 0.0, -75.0],
-                elbow: [0.0, -10.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 1.2,
-            timeout_s: 2.5,
-        },
-        Phase::Stand => PhaseSpec {
-            pitch_deg: Some(90.0),
-            aim: &[],
-            upper_side: None,
-            upper_aim: &[],
-            pose: KeyPose {
-                shoulder: [0.0, 0.0, -75.0],
-                elbow: [0.0, -10.0, 0.0],
-                ..Default::default()
-            },
-            ramp_s: 0.3,
+            ramp_s: 1.0,
             timeout_s: 2.0,
         },
     }
 }
 
+fn next_phase(phase: Phase) -> Option<Phase> {
+    match phase {
+        Phase::SitUp => Some(Phase::RollOver),
+        Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
+        Phase::Knees => Some(Phase::Hands),
+        Phase::Hands => Some(Phase::AllFours),
+        Phase::AllFours => None,
+    }
+}
+
 /// The relative rotation with joint angles `a` (rad: twist, swing Y, swing Z), the inverse
-/// of [`marionette_rig::animation::joint_angles`]: the swing turns frame X to its direction,
-/// after the twist about X.
+/// of [`marionette_rig::animation::joint_angles`]: the swing turns frame X to its
+/// direction, after the twist about X.
 fn from_angles(a: Vec3) -> Quat {
     let phi = (a.y * a.y + a.z * a.z).sqrt();
     let swing = if phi < 1e-7 {
         Quat::IDENTITY
     } else {
         // joint_angles: swing_y = -phi b.z / s, swing_z = phi b.y / s for the axis b.
-        let axis_dir = Vec3::new(0.0, a.z / phi, -a.y / phi);
-        let b = Vec3::new(phi.cos(), phi.sin() * axis_dir.y, phi.sin() * axis_dir.z);
+        let b = Vec3::new(phi.cos(), phi.sin() * a.z / phi, -phi.sin() * a.y / phi);
         Quat::from_rotation_arc(Vec3::X, b)
     };
     (swing * Quat::from_rotation_x(a.x)).normalize()
@@ -516,8 +344,6 @@ impl KeyPose {
 #[derive(Clone, Copy, Debug)]
 struct Driven {
     role: Role,
-    /// The next joint down the limb (the end of this joint's bone).
-    end: Option<usize>,
     right: bool,
     stiffness: f32,
     damping: f32,
@@ -539,7 +365,12 @@ fn frame_rotation(up: Vec3, forward: Vec3) -> Quat {
     Quat::from_mat3(&glam::Mat3::from_cols(x, z.cross(x), z)).normalize()
 }
 
-/// Gets a lying body back on its feet; see the module documentation.
+fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Gets a lying body onto hands and knees; see the module documentation.
 ///
 /// ```
 /// use marionette_controllers::{Controller, GetUpController, GetUpParams};
@@ -553,10 +384,8 @@ fn frame_rotation(up: Vec3, forward: Vec3) -> Quat {
 pub struct GetUpController {
     params: GetUpParams,
     joints: Vec<Driven>,
-    /// How the body lay at activation.
-    pub lying: Option<Lying>,
-    /// The phase now.
-    pub phase: Option<Phase>,
+    lying: Option<Lying>,
+    phase: Option<Phase>,
     start: f32,
     phase_start: f32,
     /// Horizontal direction from the feet to the head at activation (world XZ).
@@ -567,8 +396,9 @@ pub struct GetUpController {
     roll_from: f32,
     /// Whether the right side was the higher at the phase's start.
     right_up: bool,
-    standing_since: Option<f32>,
     failed: bool,
+    /// Explicit torques of this step per joint, summed before they are capped.
+    torques: Vec<Vec3>,
 }
 
 impl GetUpController {
@@ -587,14 +417,24 @@ impl GetUpController {
             pitch_from: 0.0,
             roll_from: 0.0,
             right_up: false,
-            standing_since: None,
             failed: false,
+            torques: Vec::new(),
         })
     }
 
     /// The parameters.
     pub fn params(&self) -> &GetUpParams {
         &self.params
+    }
+
+    /// How the body lay when this get-up began (`None` before it is first activated).
+    pub fn lying(&self) -> Option<Lying> {
+        self.lying
+    }
+
+    /// The phase now (`None` while inactive).
+    pub fn phase(&self) -> Option<Phase> {
+        self.phase
     }
 
     fn lying_still(&self, ctx: &ControlContext) -> bool {
@@ -604,60 +444,58 @@ impl GetUpController {
             && s.com_velocity.length() < self.params.rest_speed
     }
 
-    /// The pelvis's forward (the model's forward at the bind pose) and up axes in the world.
+    /// The pelvis's forward (the model's forward at the bind pose) and up axes in the world,
+    /// read from the spine joint's frame on the pelvis.
     fn pelvis_axes(ctx: &ControlContext) -> Result<(Vec3, Vec3), ControllerError> {
         let c = ctx.character();
         let pelvis = c.require_part("pelvis")?;
-        let j = (0..c.joints.len())
-            .find(|&j| c.joint_parts[j].0 == pelvis && c.part_names[c.joint_parts[j].1] == "spine")
+        let spine = c.require_part("spine")?;
+        let j = c
+            .joint_of_child(spine)
             .ok_or_else(|| ControllerError::MissingBody("spine".into()))?;
         let frame = ctx.joint(j)?.local_frame_a;
         let r = ctx.state().body_poses[pelvis].rotation * frame.rotation;
         Ok((r * Vec3::Z, r * Vec3::X))
     }
 
-    fn enter(&mut self, ctx: &ControlContext, phase: Phase) {
+    fn enter(&mut self, ctx: &ControlContext, phase: Phase) -> Result<(), ControllerError> {
         let s = ctx.state();
         for (j, d) in self.joints.iter_mut().enumerate() {
             d.from = s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative);
         }
-        {
-            let c = ctx.character();
-            let f = Self::pelvis_axes(ctx).map(|a| a.0.y).unwrap_or(0.0);
-            let h = |n: &str| c.part(n).map_or(0.0, |k| s.body_coms[k].y);
-            let touch: Vec<&str> = s.non_foot_contacts.iter().map(|&k| c.part_names[k].as_str()).collect();
-            eprintln!("PHASE {:?} at {:.2} fwd.y {:.2} pelvis {:.2} chest {:.2} head {:.2} feet {:?} {:?}", phase, s.time, f, h("pelvis"), h("chest"), h("head"), s.feet_on_ground, touch); // PROBE
-        }
         self.phase = Some(phase);
         self.phase_start = s.time;
-        let axes = Self::pelvis_axes(ctx).unwrap_or((-Vec3::Y, Vec3::X));
-        self.pitch_from = axes.1.y.clamp(-1.0, 1.0).asin();
-        // How far the front is turned from face down about the heading (signed): a supine
-        // body rolls back through the shorter way.
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        self.pitch_from = up.y.clamp(-1.0, 1.0).asin();
+        // The body rolls towards its lower side. Its left is up x forward; a rotation by +a
+        // about the long axis turns the front towards the left, i.e. rolls it to the left.
+        self.right_up = up.cross(forward).y < 0.0;
         let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
-        let f = axes.0 - h * axes.0.dot(h);
+        let f = forward - h * forward.dot(h);
+        // The front's angle from face down about the heading.
         let a = (-Vec3::Y).cross(f).dot(h).atan2(-f.y);
-        // The body's left (up x forward): it rolls towards its lower side; a positive roll
-        // turns it to the right.
-        let left = axes.1.cross(axes.0);
-        // The feet step forward left first (the "upper side" of a step is the stepping one).
-        self.right_up = phase != Phase::StepOne && left.y < 0.0;
+        // The trunk target turns from `roll_from` to 0: rolling left needs it negative.
         let towards_left = self.right_up;
         self.roll_from = match (towards_left, a > 0.0) {
             (true, true) => a - std::f32::consts::TAU,
             (false, false) => a + std::f32::consts::TAU,
             _ => a,
         };
-        eprintln!("ROLL right_up {} roll_from {:.2} a {:.2}", self.right_up, self.roll_from, a); // PROBE
-        self.standing_since = None;
+        Ok(())
     }
 
-    /// Turns the trunk towards `pitch` (rad above the horizontal along the heading, no
-    /// roll) by a world-frame PD torque on the pelvis, reacted across the hips, and the same
-    /// on the chest, reacted across the shoulders: the limbs braced on the ground carry it.
+    fn add_torque(&mut self, j: usize, torque: Vec3) {
+        if let Some(t) = self.torques.get_mut(j) {
+            *t += torque;
+        }
+    }
+
+    /// Turns the trunk towards `pitch` (rad above the horizontal along the heading) and
+    /// `roll` (rad about the long axis from face down) by a world-frame PD torque on the
+    /// pelvis, reacted across the hips, and on the chest, reacted across the shoulders.
     fn hold_trunk(
-        &self,
-        ctx: &mut ControlContext,
+        &mut self,
+        ctx: &ControlContext,
         pitch: f32,
         roll: f32,
     ) -> Result<(), ControllerError> {
@@ -666,91 +504,34 @@ impl GetUpController {
         let (forward, up) = Self::pelvis_axes(ctx)?;
         let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
         let want_up = h * pitch.cos() + Vec3::Y * pitch.sin();
-        let want_forward = Quat::from_axis_angle(want_up, roll)
-            * (-Vec3::Y * pitch.cos() + h * pitch.sin());
-        let error = (frame_rotation(want_up, want_forward)
-            * frame_rotation(up, forward).inverse())
-        .to_scaled_axis();
+        let want_forward =
+            Quat::from_axis_angle(want_up, roll) * (-Vec3::Y * pitch.cos() + h * pitch.sin());
+        let error = (frame_rotation(want_up, want_forward) * frame_rotation(up, forward).inverse())
+            .to_scaled_axis();
         let pelvis = c.require_part("pelvis")?;
         let inertia = s.mass * self.params.trunk_radius * self.params.trunk_radius;
         let w = std::f32::consts::TAU * self.params.trunk_hertz;
         let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[pelvis].angular);
-        // While rolling only the higher side's limbs push on the ground (the lower side's
-        // lie under the body or out of the way).
-        let rolling = self.phase == Some(Phase::RollOver);
-        let pushes = |j: usize| !rolling || self.joints[j].right == self.right_up;
-        let hips: Vec<usize> = (0..self.joints.len())
-            .filter(|&j| self.joints[j].role == Role::Hip && pushes(j))
-            .collect();
-        let shoulders: Vec<usize> = (0..self.joints.len())
-            .filter(|&j| self.joints[j].role == Role::Shoulder && pushes(j))
-            .collect();
-        for (set, share) in [(&hips, 0.5f32), (&shoulders, 0.5)] {
-            for &j in set {
-                let t = -torque * share / set.len() as f32;
-                ctx.add_joint_torque(j, t.clamp_length_max(self.joints[j].cap))?;
+        for role in [Role::Hip, Role::Shoulder] {
+            let set: Vec<usize> = (0..self.joints.len())
+                .filter(|&j| self.joints[j].role == role)
+                .collect();
+            for &j in &set {
+                // Half on the pelvis (across the hips), half on the chest (across the
+                // shoulders, whose torque the clavicle passes on): +t on the body above.
+                self.add_torque(j, -torque * 0.5 / set.len() as f32);
             }
-        }
-        Ok(())
-    }
-
-    /// Turns the bone of joint `j` towards `dir` (`(left, up, heading)`, see
-    /// [`PhaseSpec::aim`]) by a world-frame PD torque across the joint on the limb below it,
-    /// with gravity compensation of that limb.
-    fn aim_bone(
-        &self,
-        ctx: &mut ControlContext,
-        j: usize,
-        dir: [f32; 3],
-    ) -> Result<(), ControllerError> {
-        let d = self.joints[j];
-        let Some(end) = d.end else {
-            return Ok(());
-        };
-        let c = ctx.character();
-        let s = ctx.state();
-        let h = Vec3::new(self.heading.x, 0.0, self.heading.y);
-        // The body's own left (up x forward of the pelvis) along the ground: a supine body's
-        // left is the prone body's right.
-        let (forward, up) = Self::pelvis_axes(ctx)?;
-        let l = up.cross(forward);
-        let left = Vec3::new(l.x, 0.0, l.z)
-            .try_normalize()
-            .unwrap_or(Vec3::Y.cross(h));
-        let side = if d.right { -1.0 } else { 1.0 };
-        let want = (left * dir[0] * side + Vec3::Y * dir[1] + h * dir[2]).normalize_or_zero();
-        let pivot = anchor(ctx, j)?;
-        let tip = anchor(ctx, end)?;
-        let bone = (tip - pivot).normalize_or_zero();
-        let error = Quat::from_rotation_arc(bone, want).to_scaled_axis();
-        let (_, child) = c.joint_parts[j];
-        let (m, com) = s.mass_and_com(c, &c.child_subtree[j]);
-        let inertia = m * (com - pivot).length_squared().max(0.02 * 0.02);
-        let w = std::f32::consts::TAU * self.params.aim_hertz;
-        let gravity = ctx.physics().settings.gravity;
-        let hold = -(com - pivot).cross(gravity * m);
-        let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[child].angular) + hold;
-        let torque = torque.clamp_length_max(d.cap);
-        ctx.add_joint_torque(j, torque)?;
-        // A light link above (the clavicle) would give way under the reaction (its drive is
-        // capped on its own small inertia): the same torque across its joint passes the
-        // reaction on to the body above it.
-        let parent = c.joint_parts[j].0;
-        if c.part_names[parent].starts_with("clavicle")
-            && let Some(k) = c.joint_of_child(parent)
-        {
-            ctx.add_joint_torque(k, torque)?;
         }
         Ok(())
     }
 
     /// Holds the upper arm of shoulder joint `j` at the relative rotation `target` (with the
     /// clavicle at its bind pose) by an explicit PD torque between the upper arm and the
-    /// chest: the clavicle between them is too light for its drive to carry the load of
-    /// the arm pushing on the ground.
+    /// chest, with gravity compensation of the arm; the same torque across the clavicle's
+    /// joint passes the reaction on to the chest.
     fn hold_shoulder(
-        &self,
-        ctx: &mut ControlContext,
+        &mut self,
+        ctx: &ControlContext,
         j: usize,
         target: Quat,
     ) -> Result<(), ControllerError> {
@@ -772,7 +553,6 @@ impl GetUpController {
         if error.w < 0.0 {
             error = -error;
         }
-        let error = error.to_scaled_axis();
         let pivot = anchor(ctx, j)?;
         let (m, com) = s.mass_and_com(c, &c.child_subtree[j]);
         let inertia = m * (com - pivot).length_squared().max(0.02 * 0.02);
@@ -780,95 +560,32 @@ impl GetUpController {
         let rate = s.body_velocities[upper].angular - s.body_velocities[chest].angular;
         let gravity = ctx.physics().settings.gravity;
         let hold = -(com - pivot).cross(gravity * m);
-        let torque = (inertia * (w * w * error - 2.0 * w * rate) + hold)
-            .clamp_length_max(self.joints[j].cap);
-        ctx.add_joint_torque(j, torque)?;
-        ctx.add_joint_torque(k, torque)
-    }
-
-    /// Whether the body stands: both feet down and nothing else, upright, COM over the
-    /// polygon and slow.
-    fn standing(ctx: &ControlContext) -> bool {
-        let s = ctx.state();
-        !s.feet_on_ground.is_empty()
-            && s.feet_on_ground.iter().all(|&f| f)
-            && s.non_foot_contacts.is_empty()
-            && s.trunk_tilt < 15f32.to_radians()
-            && s.com_to_support_edge > 0.02
-            && s.capture_point_to_support_edge > 0.02
-            && s.com_velocity.length() < 0.2
-    }
-
-    /// Height of a part's centre of mass above the ground under the character (m); 0 for
-    /// a part it lacks.
-    fn height(&self, ctx: &ControlContext, part: &str) -> f32 {
-        let s = ctx.state();
-        let ground = s.com.y - s.com_height;
-        ctx.character()
-            .part(part)
-            .map_or(0.0, |k| s.body_coms[k].y - ground)
+        let torque = inertia * (w * w * error.to_scaled_axis() - 2.0 * w * rate) + hold;
+        self.add_torque(j, torque);
+        self.add_torque(k, torque);
+        Ok(())
     }
 
     /// The measured condition that ends `phase`.
     fn phase_done(&self, ctx: &ControlContext, phase: Phase, elapsed: f32) -> bool {
         let s = ctx.state();
-        let ramp = spec(phase).ramp_s;
+        let ramp = elapsed >= spec(phase).ramp_s;
+        let forward_y = Self::pelvis_axes(ctx).map_or(0.0, |(f, _)| f.y);
         match phase {
-            Phase::Roll => elapsed >= ramp,
-            Phase::SitUp => {
-                elapsed >= ramp
-                    && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < 0.5)
-            }
-            Phase::RollOver => {
-                elapsed >= ramp
-                    && Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y < -0.3)
-            }
-            Phase::Flatten | Phase::PushUp => elapsed >= ramp,
-            Phase::Knees | Phase::Hands => elapsed >= ramp,
+            // On its side or further.
+            Phase::SitUp => ramp && forward_y < 0.5,
+            // Over onto the front.
+            Phase::RollOver => ramp && forward_y < -0.3,
+            Phase::Flatten | Phase::Knees | Phase::Hands => ramp,
             Phase::AllFours => {
                 let c = ctx.character();
-                let trunk_free = ["pelvis", "spine", "chest", "head"].iter().all(|n| {
-                    c.part(n)
-                        .is_none_or(|k| !s.non_foot_contacts.contains(&k))
-                });
-                elapsed >= ramp && trunk_free && s.com_height > 0.3
+                let trunk_free = ["pelvis", "spine", "chest", "head"]
+                    .iter()
+                    .all(|n| c.part(n).is_none_or(|k| !s.non_foot_contacts.contains(&k)));
+                ramp && trunk_free && s.com_height > 0.3
             }
-            Phase::SitBack | Phase::Kneel => elapsed >= ramp,
-            Phase::TallKneel => false,
-            Phase::StepOne => elapsed >= ramp,
-            Phase::StepTwo => {
-                let all_feet = s.feet_on_ground.iter().all(|&f| f);
-                all_feet && s.com_to_support_edge > 0.0
-            }
-            Phase::Rise => elapsed >= ramp,
-            Phase::Stand => false,
         }
     }
-}
-
-fn next_phase(phase: Phase) -> Option<Phase> {
-    match phase {
-        Phase::SitUp => Some(Phase::RollOver),
-        Phase::Roll => Some(Phase::RollOver),
-        Phase::RollOver => Some(Phase::Knees),
-        Phase::Flatten => Some(Phase::Knees),
-        Phase::Knees => Some(Phase::Hands),
-        Phase::Hands => Some(Phase::AllFours),
-        Phase::PushUp => Some(Phase::AllFours),
-        Phase::AllFours => Some(Phase::SitBack),
-        Phase::SitBack => Some(Phase::Kneel),
-        Phase::Kneel => Some(Phase::TallKneel),
-        Phase::TallKneel => Some(Phase::StepOne),
-        Phase::StepOne => Some(Phase::StepTwo),
-        Phase::StepTwo => Some(Phase::Rise),
-        Phase::Rise => Some(Phase::Stand),
-        Phase::Stand => None,
-    }
-}
-
-fn smoothstep(x: f32) -> f32 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
 }
 
 impl Controller for GetUpController {
@@ -885,15 +602,10 @@ impl Controller for GetUpController {
     }
 
     fn status(&self, ctx: &ControlContext) -> Status {
-        let s = ctx.state();
-        if self.failed || s.time - self.start > self.params.max_time_s {
-            return Status::Failed;
-        }
-        match (self.phase, self.standing_since) {
-            (Some(Phase::Stand), Some(since)) if s.time - since >= self.params.settle_s => {
-                Status::Succeeded
-            }
-            _ => Status::Running,
+        if self.failed || ctx.state().time - self.start > self.params.max_time_s {
+            Status::Failed
+        } else {
+            Status::Running
         }
     }
 
@@ -905,8 +617,8 @@ impl Controller for GetUpController {
         self.joints.clear();
         let all: Vec<usize> = (0..c.bodies.len()).collect();
         for j in 0..c.joints.len() {
-            let (pa, pb) = c.joint_parts[j];
-            let pivot = s.body_poses[pa].transform_point(ctx.joint(j)?.local_frame_a.position);
+            let (_, pb) = c.joint_parts[j];
+            let pivot = anchor(ctx, j)?;
             let sub = &c.child_subtree[j];
             let rest: Vec<usize> = all.iter().copied().filter(|k| !sub.contains(k)).collect();
             let (mc, cc) = s.mass_and_com(c, sub);
@@ -921,25 +633,23 @@ impl Controller for GetUpController {
             let stiffness = p.stiffness_scale * g * m * l;
             let damping = 2.0 * p.damping_ratio * (stiffness * m * l * l).sqrt();
             let name = &c.part_names[pb];
-            let end = (0..c.joints.len()).find(|&k| c.joint_parts[k].0 == pb);
             self.joints.push(Driven {
                 role: role_of(name),
-                end,
                 right: name.ends_with("_r"),
                 stiffness,
                 damping,
                 cap: human_torque_cap(name),
-                from: s.joints.get(j).map_or(Quat::IDENTITY, |js| js.relative),
+                from: Quat::IDENTITY,
             });
         }
-        let (forward, _) = Self::pelvis_axes(ctx)?;
+        self.torques = vec![Vec3::ZERO; self.joints.len()];
+        let (forward, up) = Self::pelvis_axes(ctx)?;
         let lying = if forward.y <= 0.0 {
             Lying::Prone
         } else {
             Lying::Supine
         };
         self.lying = Some(lying);
-        let (_, up) = Self::pelvis_axes(ctx)?;
         self.heading = Vec2::new(up.x, up.z).try_normalize().unwrap_or(Vec2::Y);
         self.start = s.time;
         self.failed = false;
@@ -947,8 +657,7 @@ impl Controller for GetUpController {
             Lying::Prone => Phase::Flatten,
             Lying::Supine => Phase::SitUp,
         };
-        self.enter(ctx, first);
-        Ok(())
+        self.enter(ctx, first)
     }
 
     fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
@@ -956,76 +665,68 @@ impl Controller for GetUpController {
             return Ok(());
         };
         let now = ctx.state().time;
-        let elapsed = now - self.phase_start;
-        let face_up = Self::pelvis_axes(ctx).is_ok_and(|(forward, _)| forward.y > 0.3);
+        let face_up = Self::pelvis_axes(ctx)?.0.y > 0.3;
         let prone_phase = matches!(
             phase,
             Phase::Flatten | Phase::Knees | Phase::Hands | Phase::AllFours
         );
         if prone_phase && face_up {
             // It turned face up (a limb swung it over): curl onto the side first.
-            self.enter(ctx, Phase::SitUp);
             phase = Phase::SitUp;
-        } else if self.phase_done(ctx, phase, elapsed) {
+            self.enter(ctx, phase)?;
+        } else if self.phase_done(ctx, phase, now - self.phase_start) {
             if let Some(next) = next_phase(phase) {
-                self.enter(ctx, next);
                 phase = next;
+                self.enter(ctx, phase)?;
             }
-        } else if elapsed > spec(phase).timeout_s && phase != Phase::Stand {
+        } else if now - self.phase_start > spec(phase).timeout_s {
             self.failed = true;
-            eprintln!("FAILED {:?} timeout", phase); // PROBE
-        }
-        if phase == Phase::Stand {
-            if Self::standing(ctx) {
-                self.standing_since.get_or_insert(now);
-            } else {
-                self.standing_since = None;
-            }
         }
         let sp = spec(phase);
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
+        self.torques.iter_mut().for_each(|t| *t = Vec3::ZERO);
         for j in 0..self.joints.len() {
             let d = self.joints[j];
-            let aims = if sp.upper_side.is_some() && d.right == self.right_up {
-                sp.upper_aim
-            } else {
-                sp.aim
-            };
-            let aim = aims.iter().find(|(r, _)| *r == d.role).map(|a| a.1);
             let pose = match sp.upper_side {
                 Some(upper) if d.right == self.right_up => upper,
                 _ => sp.pose,
             };
-            let key = pose.target(d.role, d.right);
-            let target = d.from.slerp(key, blend).normalize();
-            // An aimed joint's drive only damps: the explicit torque sets where it goes.
-            let (stiffness, damping) = match aim {
-                Some(_) => (0.0, 0.1 * d.damping),
-                None => (d.stiffness, d.damping),
-            };
+            let target = d
+                .from
+                .slerp(pose.target(d.role, d.right), blend)
+                .normalize();
             let drive = OrientationDrive {
                 target,
                 target_angular_velocity: Vec3::ZERO,
-                spring: Spring::Stiffness { stiffness, damping },
+                spring: Spring::Stiffness {
+                    stiffness: d.stiffness,
+                    damping: d.damping,
+                },
                 max_torque: d.cap,
             };
             ctx.set_orientation_drive(j, Some(drive))?;
-            if let Some(dir) = aim {
-                self.aim_bone(ctx, j, dir)?;
-            } else if d.role == Role::Shoulder {
+            if d.role == Role::Shoulder {
                 self.hold_shoulder(ctx, j, target)?;
             }
         }
         if let Some(pitch) = sp.pitch_deg {
             let pitch = self.pitch_from + (pitch.to_radians() - self.pitch_from) * blend;
-            // Every phase turns the trunk from where it was (its roll from face down) to
-            // face down along its ramp; sitting up faces the feet instead.
+            // The trunk turns from its roll at the phase's start to face down over the
+            // ramp; sitting up faces the feet (half a turn from face down).
             let roll = if phase == Phase::SitUp {
                 std::f32::consts::PI
             } else {
                 self.roll_from * (1.0 - blend)
             };
             self.hold_trunk(ctx, pitch, roll)?;
+        }
+        // Every explicit torque of a joint together stays within the joint's human cap
+        // (its drive, capped alike, comes on top).
+        for j in 0..self.joints.len() {
+            let t = self.torques[j].clamp_length_max(self.joints[j].cap);
+            if t != Vec3::ZERO {
+                ctx.add_joint_torque(j, t)?;
+            }
         }
         Ok(())
     }
@@ -1036,8 +737,8 @@ impl Controller for GetUpController {
             let _ = ctx.reset_drives(j);
         }
         self.joints.clear();
+        self.torques.clear();
         self.phase = None;
-        self.standing_since = None;
     }
 
     fn clone_box(&self) -> Option<Box<dyn Controller>> {
@@ -1060,5 +761,16 @@ mod tests {
             let back = joint_angles(from_angles(a));
             assert!((back - a).length() < 1e-4, "{a} -> {back}");
         }
+    }
+
+    #[test]
+    fn mirrored_key_pose_flips_twist_and_swing_z() {
+        let pose = KeyPose {
+            hip: [10.0, -90.0, 15.0],
+            ..Default::default()
+        };
+        let l = joint_angles(pose.target(Role::Hip, false));
+        let r = joint_angles(pose.target(Role::Hip, true));
+        assert!((l.x + r.x).abs() < 1e-4 && (l.y - r.y).abs() < 1e-4 && (l.z + r.z).abs() < 1e-4);
     }
 }

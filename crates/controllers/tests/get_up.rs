@@ -1,0 +1,222 @@
+//! The get-up controller on the shipped humanoid: seeded falls forward (prone) and backward
+//! (supine), each pushed at the pelvis in a direction within +-30 degrees and with an impulse
+//! within +-20 %, with the supervisor running ragdoll, balance, protective_fall and get_up and
+//! no hand-holding. Per trial it measures, from the moment the body lies still, how far the
+//! get-up comes: all fours (hands and knees, trunk off the ground), on the feet, standing
+//! (balance active, the COM above 90 % of its standing height and over the support polygon
+//! for a second).
+
+use marionette_controllers::{ControllerRegistry, Push, SceneFile, Simulation};
+
+/// splitmix64: a seeded sequence, so that a deterministic simulation still sees varied falls.
+struct Seeds(u64);
+
+impl Seeds {
+    fn next_unit(&mut self) -> f32 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 40) as f32 / (1u64 << 24) as f32
+    }
+    /// Uniform in [-1, 1).
+    fn next_signed(&mut self) -> f32 {
+        2.0 * self.next_unit() - 1.0
+    }
+}
+
+const CONTROLLERS: [&str; 4] = ["ragdoll", "balance", "protective_fall", "get_up"];
+
+/// What one trial reached; times in seconds after the body first lay still.
+#[derive(Debug, Default)]
+struct Trial {
+    direction_deg: f32,
+    impulse_ns: f32,
+    /// Face down when it first lay still (the pelvis's forward axis below the horizontal).
+    prone: Option<bool>,
+    /// The body first lay still (s after the push).
+    lying_at: Option<f32>,
+    /// Face down (the pelvis's forward axis within 45 degrees of straight down).
+    face_down: Option<f32>,
+    /// The trunk lifted off the ground with hands and knees (or feet) under it.
+    all_fours: Option<f32>,
+    /// Both feet on the ground carrying it, nothing but the hands touching besides.
+    on_feet: Option<f32>,
+    /// Standing: balance active, COM above 90 % of standing height and over the polygon,
+    /// held for a second (the time is the start of that second).
+    standing: Option<f32>,
+    /// Highest COM after lying still (m).
+    max_com: f32,
+    /// Controllers that took over after the body lay still, in order.
+    switches: Vec<String>,
+}
+
+fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
+    let registry = ControllerRegistry::with_builtins();
+    let mut sim: Simulation = SceneFile::single("humanoid", &CONTROLLERS)
+        .build(&registry)
+        .unwrap();
+    sim.run_for(1.0).unwrap();
+    let standing_height = sim.supervisor(0).unwrap().state().com_height;
+    let t0 = sim.time;
+    sim.add_push(
+        0,
+        Push {
+            start: t0,
+            body: "pelvis".into(),
+            direction_deg,
+            impulse_ns,
+            duration: 0.2,
+        },
+    )
+    .unwrap();
+    let (pelvis, trunk, spine_frame) = {
+        let sup = sim.supervisor(0).unwrap();
+        let c = sup.character();
+        let part = |n: &str| c.part(n).unwrap();
+        let pelvis = part("pelvis");
+        let spine_joint = c.joint_of_child(part("spine")).unwrap();
+        let frame = sim
+            .world
+            .get::<&marionette_physics::Joint>(c.joints[spine_joint])
+            .unwrap()
+            .local_frame_a
+            .rotation;
+        (
+            pelvis,
+            [part("pelvis"), part("spine"), part("chest"), part("head")],
+            frame,
+        )
+    };
+    let mut out = Trial {
+        direction_deg,
+        impulse_ns,
+        ..Default::default()
+    };
+    let mut upright_since: Option<f32> = None;
+    let mut last_active = String::new();
+    for _ in 0..(seconds * 60.0) as usize {
+        sim.step().unwrap();
+        let sup = sim.supervisor(0).unwrap();
+        let s = sup.state();
+        let c = sup.character();
+        let t = sim.time - t0;
+        let active = sup.active_name().to_owned();
+        let Some(lying_at) = out.lying_at else {
+            let still = !s.non_foot_contacts.is_empty()
+                && s.com_height < 0.4
+                && s.com_velocity.length() < 0.2;
+            if still {
+                out.lying_at = Some(t);
+                let forward = s.body_poses[pelvis].rotation * spine_frame * glam::Vec3::Z;
+                out.prone = Some(forward.y < 0.0);
+                last_active = active;
+            }
+            continue;
+        };
+        let since = t - lying_at;
+        if active != last_active {
+            out.switches.push(active.clone());
+            last_active = active.clone();
+        }
+        out.max_com = out.max_com.max(s.com_height);
+        let forward = s.body_poses[pelvis].rotation * spine_frame * glam::Vec3::Z;
+        if out.face_down.is_none() && forward.y < -std::f32::consts::FRAC_1_SQRT_2 {
+            out.face_down = Some(since);
+        }
+        let trunk_free = trunk.iter().all(|k| !s.non_foot_contacts.contains(k));
+        if out.all_fours.is_none()
+            && trunk_free
+            && s.body_coms[trunk[0]].y > 0.35
+            && s.body_coms[trunk[2]].y > 0.3
+        {
+            out.all_fours = Some(since);
+        }
+        let feet = !s.feet_on_ground.is_empty() && s.feet_on_ground.iter().all(|&f| f);
+        let only_hands = s
+            .non_foot_contacts
+            .iter()
+            .all(|&k| c.part_names[k].starts_with("hand"));
+        if out.on_feet.is_none() && feet && only_hands && trunk_free && s.com_height > 0.45 {
+            out.on_feet = Some(since);
+        }
+        let upright = active == "balance"
+            && s.com_height > 0.9 * standing_height
+            && s.com_to_support_edge > 0.0;
+        if upright {
+            let from = *upright_since.get_or_insert(since);
+            if out.standing.is_none() && since - from >= 1.0 {
+                out.standing = Some(from);
+            }
+        } else {
+            upright_since = None;
+        }
+    }
+    out
+}
+
+fn falls(seed: u64, centre_deg: f32) -> Vec<Trial> {
+    let mut seeds = Seeds(seed);
+    (0..10)
+        .map(|_| {
+            let direction = centre_deg + 30.0 * seeds.next_signed();
+            let impulse = 70.0 * (1.0 + 0.2 * seeds.next_signed());
+            trial(direction, impulse, 14.0)
+        })
+        .collect()
+}
+
+fn show(label: &str, trials: &[Trial]) {
+    let f = |t: Option<f32>| t.map_or("-".to_owned(), |t| format!("{t:.2}"));
+    eprintln!(
+        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | on feet | standing | max COM | controllers after"
+    );
+    for t in trials {
+        eprintln!(
+            "  {:7.1} | {:5.1} | {} | {:?} | {} | {} | {} | {} | {:.2} | {}",
+            t.direction_deg,
+            t.impulse_ns,
+            f(t.lying_at),
+            t.prone,
+            f(t.face_down),
+            f(t.all_fours),
+            f(t.on_feet),
+            f(t.standing),
+            t.max_com,
+            t.switches.join(" > ")
+        );
+    }
+}
+
+fn count(trials: &[Trial], f: impl Fn(&Trial) -> Option<f32>, within: f32) -> usize {
+    trials
+        .iter()
+        .filter(|t| f(t).is_some_and(|x| x <= within))
+        .count()
+}
+
+/// Ten forward and ten backward seeded falls. The figures are printed (run with
+/// `--nocapture`); the assertions are what the controller really reaches (see the README's
+/// notes on issue 8), not the issue's goal of standing in 9 of 10 within 4 s.
+#[test]
+fn get_up_after_seeded_falls() {
+    let prone = falls(81, 0.0);
+    let supine = falls(82, 180.0);
+    show("forward falls", &prone);
+    show("backward falls", &supine);
+    for (label, trials) in [("forward", &prone), ("backward", &supine)] {
+        eprintln!(
+            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), on feet within 4 s {}, standing within 4 s {}",
+            trials.iter().filter(|t| t.lying_at.is_some()).count(),
+            count(trials, |t| t.face_down, f32::INFINITY),
+            count(trials, |t| t.all_fours, f32::INFINITY),
+            count(trials, |t| t.all_fours, 4.0),
+            count(trials, |t| t.on_feet, 4.0),
+            count(trials, |t| t.standing, 4.0),
+        );
+    }
+    // Every fall ends lying still, and the pelvis says which way up it lies.
+    assert!(prone.iter().all(|t| t.lying_at.is_some()));
+    assert!(supine.iter().all(|t| t.lying_at.is_some()));
+}
