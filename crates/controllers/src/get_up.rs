@@ -175,7 +175,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             },
             upper_side: None,
             pitch_deg: Some(80.0),
-            ramp_s: 1.0,
+            ramp_s: 0.85,
             timeout_s: 2.0,
         },
         // No trunk hold here: measured, it disturbed the roll (backward falls reaching all
@@ -195,7 +195,7 @@ fn spec(phase: Phase) -> PhaseSpec {
                 ..Default::default()
             }),
             pitch_deg: None,
-            ramp_s: 0.8,
+            ramp_s: 0.7,
             timeout_s: 2.0,
         },
         Phase::Flatten => PhaseSpec {
@@ -205,7 +205,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             },
             upper_side: None,
             pitch_deg: Some(0.0),
-            ramp_s: 1.0,
+            ramp_s: 0.85,
             timeout_s: 2.0,
         },
         // Knees apart (abducted 15 degrees) for a wider base: drawn together the body
@@ -220,7 +220,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             },
             upper_side: None,
             pitch_deg: Some(-20.0),
-            ramp_s: 0.8,
+            ramp_s: 0.7,
             timeout_s: 2.0,
         },
         Phase::Hands => PhaseSpec {
@@ -233,7 +233,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             },
             upper_side: None,
             pitch_deg: Some(10.0),
-            ramp_s: 0.6,
+            ramp_s: 0.5,
             timeout_s: 2.0,
         },
         // Shoulders flexed 80 (the arms point out of the chest at the ground), elbows
@@ -249,7 +249,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             },
             upper_side: None,
             pitch_deg: Some(0.0),
-            ramp_s: 1.0,
+            ramp_s: 0.85,
             timeout_s: 2.0,
         },
     }

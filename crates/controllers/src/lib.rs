@@ -35,7 +35,7 @@ pub use balance::{BalanceController, BalanceParams};
 pub use character::{Character, JointDrives};
 pub use controller::{ControlContext, Controller, Goal, Status};
 pub use error::ControllerError;
-pub use get_up::{GetUpController, GetUpParams, Lying, Phase};
+pub use get_up::{GetUpController, GetUpParams, Lying, Phase as GetUpPhase};
 pub use pose_tracking::{JointClip, PoseTrackingController, PoseTrackingParams};
 pub use protective::{ProtectiveFallController, ProtectiveFallParams};
 pub use pushtest::{PushTestOptions, PushTestReport, run_push_test};

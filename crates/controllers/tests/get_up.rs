@@ -50,6 +50,9 @@ struct Trial {
     max_com: f32,
     /// Controllers that took over after the body lay still, in order.
     switches: Vec<String>,
+    /// Drives the supervisor found left over when get_up handed the body on (its
+    /// `deactivate` must reset every drive it set: 0).
+    leftovers: usize,
 }
 
 fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
@@ -153,6 +156,14 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
             upright_since = None;
         }
     }
+    let sup = sim.supervisor(0).unwrap();
+    out.leftovers = sup
+        .timeline()
+        .switches
+        .iter()
+        .filter(|r| r.previous == "get_up")
+        .map(|r| r.leftover_drives)
+        .sum();
     out
 }
 
@@ -197,8 +208,12 @@ fn count(trials: &[Trial], f: impl Fn(&Trial) -> Option<f32>, within: f32) -> us
 }
 
 /// Ten forward and ten backward seeded falls. The figures are printed (run with
-/// `--nocapture`); the assertions are what the controller really reaches (see the README's
-/// notes on issue 8), not the issue's goal of standing in 9 of 10 within 4 s.
+/// `--nocapture`). The issue's goal (standing, balance taking over, in 9 of 10 within 4 s)
+/// is not reached: the controller gets as far as all fours, and the assertions are what it
+/// measurably reaches with this seed (8 of 10 forward falls reach all fours; of the
+/// backward falls 6 turn face down and 4 reach all fours), a trial or two below the
+/// measured counts, since the counts move by a trial or two with small changes anywhere in
+/// the simulation (the falls are chaotic).
 #[test]
 fn get_up_after_seeded_falls() {
     let prone = falls(81, 0.0);
@@ -216,7 +231,83 @@ fn get_up_after_seeded_falls() {
             count(trials, |t| t.standing, 4.0),
         );
     }
-    // Every fall ends lying still, and the pelvis says which way up it lies.
-    assert!(prone.iter().all(|t| t.lying_at.is_some()));
-    assert!(supine.iter().all(|t| t.lying_at.is_some()));
+    for t in prone.iter().chain(&supine) {
+        // Every fall ends lying still and get_up takes the body, and hands it on clean.
+        assert!(t.lying_at.is_some(), "{t:?}");
+        assert!(t.switches.first().is_some_and(|n| n == "get_up"), "{t:?}");
+        assert_eq!(t.leftovers, 0, "{t:?}");
+    }
+    // The forward falls lie face down (by the pelvis), the backward ones face up.
+    assert!(prone.iter().filter(|t| t.prone == Some(true)).count() >= 9);
+    assert!(supine.iter().all(|t| t.prone == Some(false)));
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 7);
+    assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 5);
+    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 3);
+}
+
+/// A standing character with get_up in its set: get_up never bids, standing quietly or
+/// recovering from a push balance holds, so it cannot change the push test's figures.
+#[test]
+fn get_up_never_bids_on_a_standing_body() {
+    let registry = ControllerRegistry::with_builtins();
+    let mut sim: Simulation = SceneFile::single("humanoid", &CONTROLLERS)
+        .build(&registry)
+        .unwrap();
+    sim.run_for(1.0).unwrap();
+    sim.add_push(
+        0,
+        Push {
+            start: sim.time,
+            body: "pelvis".into(),
+            direction_deg: 0.0,
+            impulse_ns: 15.0,
+            duration: 0.2,
+        },
+    )
+    .unwrap();
+    for _ in 0..(4.0 * 60.0) as usize {
+        sim.step().unwrap();
+        let bids = sim.current_bids(0).unwrap();
+        let get_up = bids.iter().find(|b| b.controller == "get_up").unwrap();
+        assert_eq!(get_up.bid, 0.0);
+        assert_eq!(sim.supervisor(0).unwrap().active_name(), "balance");
+    }
+}
+
+/// The same fall twice gives the same figures to the bit.
+#[test]
+fn a_get_up_is_deterministic() {
+    let a = format!("{:?}", trial(10.0, 70.0, 6.0));
+    let b = format!("{:?}", trial(10.0, 70.0, 6.0));
+    assert_eq!(a, b);
+}
+
+/// Parameters out of range and unknown ones are refused with a typed error.
+#[test]
+fn bad_get_up_parameters_are_refused() {
+    use marionette_controllers::{ControllerError, GetUpController, GetUpParams};
+    for bad in [
+        GetUpParams {
+            trunk_hertz: f32::NAN,
+            ..Default::default()
+        },
+        GetUpParams {
+            rest_speed: -1.0,
+            ..Default::default()
+        },
+        GetUpParams {
+            max_time_s: 0.0,
+            ..Default::default()
+        },
+    ] {
+        assert!(matches!(
+            GetUpController::new(bad),
+            Err(ControllerError::InvalidConfig(_))
+        ));
+    }
+    let registry = ControllerRegistry::with_builtins();
+    let mut table = toml::Table::new();
+    table.insert("trunk_hz".into(), 2.0.into());
+    assert!(registry.create("get_up", &table).is_err());
+    assert!(registry.create("get_up", &toml::Table::new()).is_ok());
 }
