@@ -19,7 +19,7 @@
 //!   mirrored, reached by ramping every joint's target from where it was at the phase's
 //!   start with a smoothstep over the phase's ramp): prone: `Flatten` (limbs laid out, the
 //!   trunk turned face down) -> `Knees` (knees drawn under the hips: the pelvis lifts) ->
-//!   `Hands` (forearms down beside the chest) -> `AllFours` (straight arms). Supine:
+//!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms). Supine:
 //!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
 //!   side's knee and hand go down in front and pull it over) -> `Knees` ... A body that
 //!   turns face up in a prone phase starts again from `SitUp`.
@@ -127,7 +127,8 @@ pub enum Phase {
     /// The knees drawn under the hips (the pelvis lifts on them), forearms down beside the
     /// chest.
     Knees,
-    /// Forearms upright beside the chest (elbows bent 90 degrees, upper arms out).
+    /// The same limbs, the trunk raised level onto the forearms, which stand upright beside
+    /// the chest (elbows bent 90 degrees, upper arms out).
     Hands,
     /// Straight arms: hands and knees under the body, the trunk off the ground. The last
     /// phase: it is held.
