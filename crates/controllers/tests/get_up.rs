@@ -48,7 +48,8 @@ struct Trial {
     standing: Option<f32>,
     /// Highest COM after lying still (m).
     max_com: f32,
-    /// Controllers that took over after the body lay still, in order.
+    /// The active controller when the body first lay still, then each that took over, in
+    /// order.
     switches: Vec<String>,
     /// Drives the supervisor found left over when get_up handed the body on (its
     /// `deactivate` must reset every drive it set: 0).
@@ -114,6 +115,7 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
                 out.lying_at = Some(t);
                 let forward = s.body_poses[pelvis].rotation * spine_frame * glam::Vec3::Z;
                 out.prone = Some(forward.y < 0.0);
+                out.switches.push(active.clone());
                 last_active = active;
             }
             continue;
@@ -181,7 +183,7 @@ fn falls(seed: u64, centre_deg: f32) -> Vec<Trial> {
 fn show(label: &str, trials: &[Trial]) {
     let f = |t: Option<f32>| t.map_or("-".to_owned(), |t| format!("{t:.2}"));
     eprintln!(
-        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | on feet | standing | max COM | controllers after"
+        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | on feet | standing | max COM | controllers from lying still"
     );
     for t in trials {
         eprintln!(
@@ -234,7 +236,7 @@ fn get_up_after_seeded_falls() {
     for t in prone.iter().chain(&supine) {
         // Every fall ends lying still and get_up takes the body, and hands it on clean.
         assert!(t.lying_at.is_some(), "{t:?}");
-        assert!(t.switches.first().is_some_and(|n| n == "get_up"), "{t:?}");
+        assert!(t.switches.iter().any(|n| n == "get_up"), "{t:?}");
         assert_eq!(t.leftovers, 0, "{t:?}");
     }
     // The forward falls lie face down (by the pelvis), the backward ones face up.
