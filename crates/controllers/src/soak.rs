@@ -1,13 +1,15 @@
 //! The soak: a long headless run of characters pushed at random, falling and being stood up
 //! again, that checks after every frame that the world stays finite and no body leaves (with
 //! the physics step checks on, in release builds too: no body at the solver's speed bounds,
-//! nothing zeroed by the solver), and tracks the physics buffers. This module owns [`SoakOptions`], [`SoakReport`] and
-//! [`run_soak`]; `marionette soak` runs it for an hour, `cargo test` for a minute.
+//! nothing zeroed by the solver), and tracks the physics buffers. This module owns
+//! [`SoakOptions`], [`SoakReport`] and [`run_soak`]; `marionette soak` runs it for an hour,
+//! `cargo test` for a minute.
 //!
 //! Every few seconds (uniformly `push_every_s` to 5/3 of it) one character, chosen by a seeded
 //! sequence, is pushed at the pelvis for 0.2 s in a random direction with a random impulse;
 //! a character that has lain still on the ragdoll for a second is placed standing at its spawn
-//! point (its bind pose on the floor: there is no get-up controller yet).
+//! point (its bind pose on the floor: the get-up controller reaches all fours, not standing,
+//! so the soak does not use it; its default set leaves it out).
 
 use glam::Vec2;
 use serde::Serialize;
