@@ -148,6 +148,25 @@ struct PairFrame {
     /// The margin (speculative distance plus sweeps) the points were found within: a pair
     /// whose sweep has grown since (a body set moving) may have new features in reach.
     margin: f32,
+    /// Which shapes the points were found on ([`shape_key`]): a collider whose shape was
+    /// replaced since is collided afresh even if nothing moved.
+    shapes: (u64, u64),
+}
+
+/// Tells shapes apart for the manifold reuse: a box by its half extents, a hull by its
+/// shared data's address and size (hull data is immutable behind its `Arc`).
+fn shape_key(shape: &crate::shape::Shape) -> u64 {
+    use crate::shape::Shape;
+    match shape {
+        Shape::Cuboid { half_extents: e } => {
+            let [x, y, z] = e.to_array().map(f32::to_bits);
+            (u64::from(x) << 32 | u64::from(y)) ^ (u64::from(z) << 16) ^ 1
+        }
+        Shape::ConvexHull(h) => {
+            (std::sync::Arc::as_ptr(h) as usize as u64) ^ ((h.vertices().len() as u64) << 48)
+        }
+        _ => 0,
+    }
 }
 
 /// Largest relative translation (m) of a polytope pair over which its manifold is reused.
@@ -159,11 +178,18 @@ pub const REUSE_ANGLE: f32 = 0.0175;
 
 impl PairFrame {
     /// The frame of a manifold just computed at these collider poses.
-    fn of(m: &ContactManifold, pose_a: &Pose, pose_b: &Pose, margin: f32) -> PairFrame {
+    fn of(
+        m: &ContactManifold,
+        pose_a: &Pose,
+        pose_b: &Pose,
+        margin: f32,
+        shapes: (u64, u64),
+    ) -> PairFrame {
         let mut f = PairFrame {
             relative: Some(pose_a.inverse().mul_pose(pose_b)),
             normal_a: pose_a.inverse_transform_vector(m.normal),
             margin,
+            shapes,
             ..PairFrame::default()
         };
         for (k, p) in m.points().iter().enumerate() {
@@ -180,11 +206,14 @@ impl PairFrame {
     fn reuse(
         &self,
         prev: &ContactManifold,
-        pose_a: &Pose,
-        pose_b: &Pose,
+        (pose_a, pose_b): (&Pose, &Pose),
         margin: f32,
+        shapes: (u64, u64),
     ) -> Option<ContactManifold> {
         let reference = self.relative?;
+        if shapes != self.shapes {
+            return None;
+        }
         let now = pose_a.inverse().mul_pose(pose_b);
         let moved = (now.position - reference.position).length_squared();
         // |dot| = cos(angle / 2) between the two relative rotations.
@@ -1357,10 +1386,14 @@ impl PairInputs<'_> {
         // other keep last step's points, moved with the shapes: the narrowphase's SAT over
         // two 64-vertex hulls is most of a standing character's collision cost.
         let polytopes = is_polytope(&ca.shape) && is_polytope(&cb.shape);
+        let shapes = (shape_key(&ca.shape), shape_key(&cb.shape));
         if polytopes
             && let Ok(i) =
                 old.binary_search_by(|c| c.key().cmp(&(ea.to_bits().get(), eb.to_bits().get(), 0)))
-            && let Some(manifold) = old[i].frame.reuse(&old[i].manifold, pose_a, pose_b, margin)
+            && let Some(manifold) =
+                old[i]
+                    .frame
+                    .reuse(&old[i].manifold, (pose_a, pose_b), margin, shapes)
         {
             counts.matched += manifold.count as usize;
             counts.reused += 1;
@@ -1376,7 +1409,7 @@ impl PairInputs<'_> {
                 manifold: *m,
                 impulses: Default::default(),
                 frame: if polytopes {
-                    PairFrame::of(m, pose_a, pose_b, margin)
+                    PairFrame::of(m, pose_a, pose_b, margin, shapes)
                 } else {
                     PairFrame::default()
                 },

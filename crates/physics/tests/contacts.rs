@@ -597,4 +597,24 @@ fn resting_box_pairs_reuse_their_manifolds_and_moving_ones_do_not() {
             .reused_manifolds;
     }
     assert_eq!(reused, 0, "a sliding pair reused its manifold");
+
+    // A collider whose shape is replaced is collided afresh even though nothing moved: a box
+    // 0.1 m taller at the same pose reaches 0.1 m into the ground box.
+    let mut scene = scenes::box_stack(1, 0.5);
+    scene.context.settings.sleeping = false;
+    for _ in 0..60 {
+        scene.step(1.0 / 60.0).unwrap();
+    }
+    let b = scene.bodies[0];
+    scene.world.get::<&mut Collider>(b).unwrap().shape = Shape::cuboid(Vec3::new(0.5, 0.6, 0.5));
+    let stats = scene.context.step(&mut scene.world, 1.0 / 60.0).unwrap();
+    assert_eq!(stats.reused_manifolds, 0, "a replaced shape reused the old points");
+    let deepest = scene
+        .context
+        .contacts()
+        .iter()
+        .flat_map(|c| c.manifold.points())
+        .map(|p| p.separation)
+        .fold(f32::INFINITY, f32::min);
+    assert!(deepest < -0.05, "the taller box's points: deepest {deepest} m");
 }
