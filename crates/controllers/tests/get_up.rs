@@ -8,23 +8,8 @@
 
 use marionette_controllers::{ControllerRegistry, Push, SceneFile, Simulation};
 
-/// splitmix64: a seeded sequence, so that a deterministic simulation still sees varied falls.
-struct Seeds(u64);
-
-impl Seeds {
-    fn next_unit(&mut self) -> f32 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 40) as f32 / (1u64 << 24) as f32
-    }
-    /// Uniform in [-1, 1).
-    fn next_signed(&mut self) -> f32 {
-        2.0 * self.next_unit() - 1.0
-    }
-}
+mod common;
+use common::Seeds;
 
 const CONTROLLERS: [&str; 4] = ["ragdoll", "balance", "protective_fall", "get_up"];
 

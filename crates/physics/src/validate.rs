@@ -49,26 +49,31 @@ pub fn check_after_step(
         if body.kind != BodyKind::Dynamic {
             continue;
         }
-        // 1e-4 below the bound: a clamped speed comes out at the bound within rounding.
-        let v = vel.linear.length();
-        if v >= checks.max_linear_speed * (1.0 - 1e-4) {
-            return fail(
-                entity,
-                format!(
-                    "linear speed {v:.2} m/s reached the bound of {} m/s (StepChecks::max_linear_speed)",
-                    checks.max_linear_speed
-                ),
-            );
-        }
-        let w = vel.angular.length();
-        if w >= checks.max_angular_speed * (1.0 - 1e-4) {
-            return fail(
-                entity,
-                format!(
-                    "angular speed {w:.2} rad/s reached the bound of {} rad/s (StepChecks::max_angular_speed)",
-                    checks.max_angular_speed
-                ),
-            );
+        let speeds = [
+            (
+                "linear",
+                vel.linear.length(),
+                checks.max_linear_speed,
+                "m/s",
+            ),
+            (
+                "angular",
+                vel.angular.length(),
+                checks.max_angular_speed,
+                "rad/s",
+            ),
+        ];
+        for (kind, speed, bound, unit) in speeds {
+            // 1e-4 below the bound: a clamped speed comes out at the bound within rounding.
+            if speed >= bound * (1.0 - 1e-4) {
+                return fail(
+                    entity,
+                    format!(
+                        "{kind} speed {speed:.2} {unit} reached the bound of {bound} {unit} \
+                         (StepChecks::max_{kind}_speed)"
+                    ),
+                );
+            }
         }
     }
     Ok(())

@@ -608,7 +608,10 @@ fn resting_box_pairs_reuse_their_manifolds_and_moving_ones_do_not() {
     let b = scene.bodies[0];
     scene.world.get::<&mut Collider>(b).unwrap().shape = Shape::cuboid(Vec3::new(0.5, 0.6, 0.5));
     let stats = scene.context.step(&mut scene.world, 1.0 / 60.0).unwrap();
-    assert_eq!(stats.reused_manifolds, 0, "a replaced shape reused the old points");
+    assert_eq!(
+        stats.reused_manifolds, 0,
+        "a replaced shape reused the old points"
+    );
     let deepest = scene
         .context
         .contacts()
@@ -616,5 +619,8 @@ fn resting_box_pairs_reuse_their_manifolds_and_moving_ones_do_not() {
         .flat_map(|c| c.manifold.points())
         .map(|p| p.separation)
         .fold(f32::INFINITY, f32::min);
-    assert!(deepest < -0.05, "the taller box's points: deepest {deepest} m");
+    assert!(
+        deepest < -0.05,
+        "the taller box's points: deepest {deepest} m"
+    );
 }
