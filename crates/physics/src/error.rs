@@ -77,6 +77,10 @@ pub enum PhysicsError {
         /// What is wrong, with its values.
         reason: String,
     },
+    /// A scene query with an input it cannot answer (a non-finite or zero direction, a
+    /// non-finite origin, pose or box, a negative or NaN distance).
+    #[error("invalid query: {0}")]
+    InvalidQuery(String),
     /// A snapshot restored into a world whose entities no longer match it.
     #[error("snapshot does not match the world: {0}")]
     SnapshotMismatch(String),

@@ -16,6 +16,7 @@ use glam::{Mat4, Vec2, Vec3, Vec4};
 use crate::broadphase::{BroadPhase, BroadPhaseSettings, UpdateStrategy};
 use crate::collider::{Collider, CollisionFilter};
 use crate::components::RigidBody;
+use crate::error::PhysicsError;
 use crate::math::Pose;
 use crate::shape::{Aabb, Shape};
 
@@ -29,11 +30,13 @@ pub struct Ray {
 }
 
 impl Ray {
-    /// A ray with `dir` normalised here; `dir` falls back to `-Z` if it cannot be normalised.
+    /// A ray with `dir` normalised here. A direction that cannot be normalised (zero, not
+    /// finite) is kept as given, and the queries refuse the ray with a typed error rather
+    /// than cast it somewhere else.
     pub fn new(origin: Vec3, dir: Vec3) -> Self {
         Self {
             origin,
-            dir: dir.try_normalize().unwrap_or(Vec3::NEG_Z),
+            dir: dir.try_normalize().unwrap_or(dir),
         }
     }
 
@@ -411,24 +414,30 @@ impl SceneQuery {
         &self.broadphase
     }
 
-    /// The closest collider hit by `ray` within `max_toi` that `filter` accepts; ties go to
-    /// the smaller entity id. The body under a screen point is
+    /// The closest collider hit by `ray` within `max_toi` that `filter` accepts (`None`: no
+    /// hit); ties go to the smaller entity id. The body under a screen point is
     /// `ray_cast(world, &Ray::from_screen(inv_view_proj, ndc), f32::INFINITY, &filter)`.
+    /// Errors ([`PhysicsError::InvalidQuery`]): a non-finite origin, a zero or non-finite
+    /// direction, a negative or NaN `max_toi` (infinity is allowed).
     pub fn ray_cast(
         &self,
         world: &hecs::World,
         ray: &Ray,
         max_toi: f32,
         filter: &QueryFilter,
-    ) -> Option<RayHit> {
-        let dir = ray.dir.try_normalize()?;
+    ) -> Result<Option<RayHit>, PhysicsError> {
+        let dir = ray.dir.try_normalize();
+        let (Some(dir), true, true) = (dir, ray.origin.is_finite(), max_toi >= 0.0) else {
+            return Err(PhysicsError::InvalidQuery(format!(
+                "ray from {} along {} up to {max_toi}: origin and direction must be finite, the \
+                 direction non-zero, the distance >= 0",
+                ray.origin, ray.dir
+            )));
+        };
         let ray = Ray {
             origin: ray.origin,
             dir,
         };
-        if !(ray.origin.is_finite() && max_toi >= 0.0) {
-            return None;
-        }
         let view: ColliderView<'_> = world.view();
         let cast = |entity: hecs::Entity, max: f32| -> Option<ShapeRayHit> {
             let (collider, pose, body) = view.get(entity)?;
@@ -462,25 +471,32 @@ impl SceneQuery {
                 }
             }
         }
-        best.map(|(entity, h)| RayHit {
+        Ok(best.map(|(entity, h)| RayHit {
             entity,
             toi: h.toi,
             point: ray.point_at(h.toi),
             normal: h.normal,
-        })
+        }))
     }
 
     /// Pushes onto `out` (not cleared) the entities whose collider's world box overlaps
     /// `aabb` (touching counts), that `filter` accepts, sorted by entity id. Boxes are those
     /// of the colliders' current poses in `world`; planes are reported when their half-space
-    /// reaches into the box. A non-finite box finds nothing.
+    /// reaches into the box. Errors ([`PhysicsError::InvalidQuery`], `out` untouched): a box
+    /// that is not finite or whose min exceeds its max.
     pub fn bodies_in_aabb(
         &self,
         world: &hecs::World,
         aabb: &Aabb,
         filter: &QueryFilter,
         out: &mut Vec<hecs::Entity>,
-    ) {
+    ) -> Result<(), PhysicsError> {
+        if !(aabb.min.is_finite() && aabb.max.is_finite() && aabb.min.cmple(aabb.max).all()) {
+            return Err(PhysicsError::InvalidQuery(format!(
+                "box {}..{}: must be finite with min <= max",
+                aabb.min, aabb.max
+            )));
+        }
         let start = out.len();
         let view: ColliderView<'_> = world.view();
         // Candidates come from the last update's boxes; the exact test uses today's poses.
@@ -496,7 +512,6 @@ impl SceneQuery {
                 out.push(entity);
             }
         }
-        let finite = aabb.min.is_finite() && aabb.max.is_finite();
         for &entity in &self.planes {
             let Some((collider, pose, body)) = view.get(entity) else {
                 continue;
@@ -509,15 +524,12 @@ impl SceneQuery {
             // Deepest corner of the box along -n: inside the half-space if below the surface.
             let corner = Vec3::select(n.cmpgt(Vec3::ZERO), aabb.min, aabb.max);
             let reaches = n.dot(corner - world_pose.position) <= 0.0;
-            if finite
-                && aabb.min.cmple(aabb.max).all()
-                && reaches
-                && filter.accepts(entity, collider, body)
-            {
+            if reaches && filter.accepts(entity, collider, body) {
                 out.push(entity);
             }
         }
         out[start..].sort_unstable_by_key(|e| e.to_bits());
+        Ok(())
     }
 }
 
@@ -840,12 +852,13 @@ mod tests {
         assert_eq!(scene.len(), 5);
         let ray = Ray::new(Vec3::ZERO, -Vec3::Z);
         let all = QueryFilter::new();
-        let h = scene.ray_cast(&world, &ray, 100.0, &all).unwrap();
+        let h = scene.ray_cast(&world, &ray, 100.0, &all).unwrap().unwrap();
         assert_eq!(h.entity, near);
         assert!((h.toi - 2.5).abs() < TOL && (h.normal - Vec3::Z).length() < TOL);
         assert!((h.point - Vec3::new(0.0, 0.0, -2.5)).length() < TOL);
         let h = scene
             .ray_cast(&world, &ray, 100.0, &all.clone().excluding(near))
+            .unwrap()
             .unwrap();
         assert_eq!(h.entity, far);
         assert!((h.toi - 5.5).abs() < TOL);
@@ -856,6 +869,7 @@ mod tests {
                 100.0,
                 &all.clone().excluding(near).excluding(far),
             )
+            .unwrap()
             .unwrap();
         assert_eq!(h.entity, fixed);
         assert!((h.toi - 8.75).abs() < TOL);
@@ -863,8 +877,13 @@ mod tests {
             .only_dynamic()
             .excluding(near)
             .excluding(far);
-        assert!(scene.ray_cast(&world, &ray, 100.0, &only_dyn).is_none());
-        assert!(scene.ray_cast(&world, &ray, 2.0, &all).is_none());
+        assert!(
+            scene
+                .ray_cast(&world, &ray, 100.0, &only_dyn)
+                .unwrap()
+                .is_none()
+        );
+        assert!(scene.ray_cast(&world, &ray, 2.0, &all).unwrap().is_none());
         // Groups: a query that sees only group 2 sees nothing here (all colliders in group 1).
         assert!(
             scene
@@ -874,11 +893,12 @@ mod tests {
                     100.0,
                     &QueryFilter::new().with_groups(u32::MAX, 2)
                 )
+                .unwrap()
                 .is_none()
         );
         // Down at the ground plane from above, missing every body.
         let down = Ray::new(Vec3::new(-3.0, 4.0, 0.0), -Vec3::Y);
-        let h = scene.ray_cast(&world, &down, 100.0, &all).unwrap();
+        let h = scene.ray_cast(&world, &down, 100.0, &all).unwrap().unwrap();
         assert_eq!(h.entity, ground);
         assert!((h.toi - 5.0).abs() < TOL && (h.normal - Vec3::Y).length() < TOL);
     }
@@ -898,6 +918,7 @@ mod tests {
             scene
                 .ray_cast(&world, &ray, 100.0, &QueryFilter::new())
                 .unwrap()
+                .unwrap()
                 .entity,
             a
         );
@@ -912,6 +933,7 @@ mod tests {
         scene.update(&world);
         let h = scene
             .ray_cast(&world, &ray, 100.0, &QueryFilter::new())
+            .unwrap()
             .unwrap();
         assert_eq!(h.entity, b);
         assert!((h.toi - 7.5).abs() < TOL);
@@ -920,6 +942,7 @@ mod tests {
         assert!(
             scene
                 .ray_cast(&world, &ray, 100.0, &QueryFilter::new())
+                .unwrap()
                 .is_none()
         );
         assert_eq!(scene.len(), 1);
@@ -956,30 +979,36 @@ mod tests {
         // and the ground (the box reaches down to y = -1 < -0.5).
         let q = Aabb::new(Vec3::new(-0.5, -1.0, -0.5), Vec3::new(2.5, 0.6, 0.5));
         let mut out = Vec::new();
-        scene.bodies_in_aabb(&world, &q, &QueryFilter::new(), &mut out);
+        scene
+            .bodies_in_aabb(&world, &q, &QueryFilter::new(), &mut out)
+            .unwrap();
         let mut expect = inside.clone();
         expect.push(static_box);
         expect.push(ground);
         expect.sort_by_key(|e| e.to_bits());
         assert_eq!(out, expect);
         let mut dynamic = Vec::new();
-        scene.bodies_in_aabb(
-            &world,
-            &q,
-            &QueryFilter::new().only_dynamic().excluding(inside[1]),
-            &mut dynamic,
-        );
+        scene
+            .bodies_in_aabb(
+                &world,
+                &q,
+                &QueryFilter::new().only_dynamic().excluding(inside[1]),
+                &mut dynamic,
+            )
+            .unwrap();
         let mut expect = vec![inside[0], inside[2]];
         expect.sort_by_key(|e| e.to_bits());
         assert_eq!(dynamic, expect);
         // Above the ground: the plane is not reported.
         let mut high = Vec::new();
-        scene.bodies_in_aabb(
-            &world,
-            &Aabb::new(Vec3::new(-10.0, 5.0, -1.0), Vec3::new(10.0, 6.0, 1.0)),
-            &QueryFilter::new(),
-            &mut high,
-        );
+        scene
+            .bodies_in_aabb(
+                &world,
+                &Aabb::new(Vec3::new(-10.0, 5.0, -1.0), Vec3::new(10.0, 6.0, 1.0)),
+                &QueryFilter::new(),
+                &mut high,
+            )
+            .unwrap();
         assert!(high.is_empty());
     }
 }

@@ -15,6 +15,7 @@ use glam::Vec3;
 
 use crate::collider::Collider;
 use crate::components::RigidBody;
+use crate::error::PhysicsError;
 use crate::math::Pose;
 use crate::narrowphase::{ContactManifold, collide};
 use crate::query::{QueryFilter, SceneQuery};
@@ -134,6 +135,7 @@ impl SceneQuery {
     /// let capsule = Shape::capsule(0.5, 0.25);
     /// let hit = query
     ///     .shape_cast(&world, &capsule, &Pose::IDENTITY, Vec3::X, 10.0, &QueryFilter::new())
+    ///     .unwrap()
     ///     .unwrap();
     /// assert_eq!(hit.entity, wall);
     /// // The wall's face is at x = 4; the capsule's side reaches 0.25 m ahead of its axis.
@@ -148,12 +150,20 @@ impl SceneQuery {
         dir: Vec3,
         max_distance: f32,
         filter: &QueryFilter,
-    ) -> Option<ShapeCastHit> {
-        let dir = dir.try_normalize()?;
-        if !(valid_query_shape(shape, pose) && max_distance.is_finite() && max_distance >= 0.0) {
-            return None;
-        }
-        let local = shape.local_aabb()?;
+    ) -> Result<Option<ShapeCastHit>, PhysicsError> {
+        let direction = dir.try_normalize();
+        let valid =
+            valid_query_shape(shape, pose) && max_distance.is_finite() && max_distance >= 0.0;
+        let (Some(dir), true) = (direction, valid) else {
+            return Err(PhysicsError::InvalidQuery(format!(
+                "shape cast along {dir} up to {max_distance}: the shape must be a finite sphere, \
+                 capsule, box or hull at a finite pose, the direction non-zero, the distance \
+                 finite and >= 0"
+            )));
+        };
+        let Some(local) = shape.local_aabb() else {
+            return Ok(None);
+        };
         let start = local.transformed(pose);
         let end = local.transformed(&Pose::new(
             pose.position + dir * max_distance,
@@ -161,7 +171,7 @@ impl SceneQuery {
         ));
         let swept = start.union(&end).expanded(CAST_TOLERANCE);
         let mut candidates = Vec::new();
-        self.bodies_in_aabb(world, &swept, filter, &mut candidates);
+        self.bodies_in_aabb(world, &swept, filter, &mut candidates)?;
         let view = world.view::<(&Collider, &Pose, Option<&RigidBody>)>();
         let mut best: Option<ShapeCastHit> = None;
         // Candidates come sorted by entity id: a strictly closer hit replaces, so ties keep
@@ -184,12 +194,13 @@ impl SceneQuery {
                 });
             }
         }
-        best
+        Ok(best)
     }
 
     /// Pushes onto `out` (not cleared) the colliders `filter` accepts that `shape` at `pose`
-    /// overlaps (touching counts), sorted by entity id. Nothing for a static-only shape or a
-    /// non-finite pose.
+    /// overlaps (touching counts), sorted by entity id. Errors
+    /// ([`PhysicsError::InvalidQuery`]): a static-only shape (plane, mesh) or a non-finite
+    /// pose or shape.
     ///
     /// ```
     /// use marionette_physics::glam::Vec3;
@@ -206,10 +217,10 @@ impl SceneQuery {
     /// let query = SceneQuery::new(&world);
     /// let mut hits = Vec::new();
     /// let probe = Shape::cuboid(Vec3::splat(0.3));
-    /// query.overlaps(&world, &probe, &Pose::from_translation(Vec3::new(0.3, 0.0, 0.0)), &QueryFilter::new(), &mut hits);
+    /// query.overlaps(&world, &probe, &Pose::from_translation(Vec3::new(0.3, 0.0, 0.0)), &QueryFilter::new(), &mut hits).unwrap();
     /// assert_eq!(hits, [ball]);
     /// hits.clear();
-    /// query.overlaps(&world, &probe, &Pose::from_translation(Vec3::new(-0.3, 0.0, 0.0)), &QueryFilter::new(), &mut hits);
+    /// query.overlaps(&world, &probe, &Pose::from_translation(Vec3::new(-0.3, 0.0, 0.0)), &QueryFilter::new(), &mut hits).unwrap();
     /// assert!(hits.is_empty());
     /// ```
     pub fn overlaps(
@@ -219,16 +230,19 @@ impl SceneQuery {
         pose: &Pose,
         filter: &QueryFilter,
         out: &mut Vec<hecs::Entity>,
-    ) {
+    ) -> Result<(), PhysicsError> {
         if !valid_query_shape(shape, pose) {
-            return;
+            return Err(PhysicsError::InvalidQuery(
+                "overlap: the shape must be a finite sphere, capsule, box or hull at a finite pose"
+                    .to_owned(),
+            ));
         }
         let Some(local) = shape.local_aabb() else {
-            return;
+            return Ok(());
         };
         let bounds: Aabb = local.transformed(pose);
         let start = out.len();
-        self.bodies_in_aabb(world, &bounds, filter, out);
+        self.bodies_in_aabb(world, &bounds, filter, out)?;
         let view = world.view::<(&Collider, &Pose, Option<&RigidBody>)>();
         let mut keep = start;
         for i in start..out.len() {
@@ -247,5 +261,6 @@ impl SceneQuery {
             }
         }
         out.truncate(keep);
+        Ok(())
     }
 }

@@ -91,7 +91,9 @@ fn first_overlap(
     while t <= max {
         hits.clear();
         let at = Pose::new(pose.position + dir * t, pose.rotation);
-        query.overlaps(world, shape, &at, &QueryFilter::new(), &mut hits);
+        query
+            .overlaps(world, shape, &at, &QueryFilter::new(), &mut hits)
+            .unwrap();
         if let Some(&e) = hits.first() {
             return Some((t, e));
         }
@@ -123,6 +125,7 @@ fn capsule_cast_agrees_with_fine_overlap_tests() {
         let pose = Pose::new(start, rotation);
         let hit = query
             .shape_cast(&world, &capsule, &pose, dir, 5.0, &QueryFilter::new())
+            .unwrap()
             .unwrap_or_else(|| panic!("cast {k} missed"));
         let (t, entity) = first_overlap(&query, &world, &capsule, &pose, dir, 5.0).unwrap();
         assert_eq!(hit.entity, entity, "cast {k}");
@@ -152,6 +155,7 @@ fn analytic_casts() {
             10.0,
             &f,
         )
+        .unwrap()
         .unwrap();
     assert_eq!(hit.entity, floor);
     assert!((hit.toi - 1.5).abs() < 2e-4, "{}", hit.toi);
@@ -165,6 +169,7 @@ fn analytic_casts() {
     );
     let hit = query
         .shape_cast(&world, &cube, &pose, Vec3::NEG_Y, 10.0, &f)
+        .unwrap()
         .unwrap();
     assert!(
         (hit.toi - (3.0 - 0.5 * 2f32.sqrt())).abs() < 2e-4,
@@ -175,12 +180,14 @@ fn analytic_casts() {
     assert!(
         query
             .shape_cast(&world, &cube, &pose, Vec3::NEG_Y, 2.0, &f)
+            .unwrap()
             .is_none()
     );
     let resting = Pose::from_translation(Vec3::new(0.0, 0.4, 0.0));
     assert_eq!(
         query
             .shape_cast(&world, &cube, &resting, Vec3::X, 1.0, &f)
+            .unwrap()
             .unwrap()
             .toi,
         0.0
@@ -189,6 +196,7 @@ fn analytic_casts() {
     assert!(
         query
             .shape_cast(&world, &cube, &pose, Vec3::Y, 10.0, &f)
+            .unwrap()
             .is_none()
     );
 }
@@ -214,6 +222,7 @@ fn filters_and_bad_input() {
     let cast = |f: &QueryFilter| {
         query
             .shape_cast(&world, &ball, &Pose::IDENTITY, Vec3::X, 10.0, f)
+            .unwrap()
             .map(|h| h.entity)
     };
     assert_eq!(cast(&QueryFilter::new()), Some(near));
@@ -221,52 +230,62 @@ fn filters_and_bad_input() {
     assert_eq!(cast(&QueryFilter::new().only_dynamic()), Some(far));
     assert_eq!(cast(&QueryFilter::new().with_groups(1, 0)), None);
     let f = QueryFilter::new();
+    // Inputs a query cannot answer are typed errors, not silent misses.
+    let refused = |e: marionette_physics::PhysicsError| {
+        matches!(e, marionette_physics::PhysicsError::InvalidQuery(_))
+    };
     for (dir, max) in [
         (Vec3::ZERO, 1.0),
         (Vec3::NAN, 1.0),
         (Vec3::X, f32::NAN),
         (Vec3::X, -1.0),
     ] {
-        assert!(
-            query
-                .shape_cast(&world, &ball, &Pose::IDENTITY, dir, max, &f)
-                .is_none()
-        );
+        let r = query.shape_cast(&world, &ball, &Pose::IDENTITY, dir, max, &f);
+        assert!(r.is_err_and(refused), "dir {dir}, max {max}");
     }
+    let plane = Shape::plane(Vec3::Y);
+    let r = query.shape_cast(&world, &plane, &Pose::IDENTITY, Vec3::X, 1.0, &f);
+    assert!(r.is_err_and(refused));
+    let mut out = Vec::new();
+    let nan_pose = Pose::from_translation(Vec3::NAN);
     assert!(
         query
-            .shape_cast(
-                &world,
-                &Shape::plane(Vec3::Y),
-                &Pose::IDENTITY,
-                Vec3::X,
-                1.0,
-                &f
-            )
-            .is_none()
+            .overlaps(&world, &ball, &nan_pose, &f, &mut out)
+            .is_err_and(refused)
     );
-    let mut out = Vec::new();
-    query.overlaps(
-        &world,
-        &ball,
-        &Pose::from_translation(Vec3::NAN),
-        &f,
-        &mut out,
+    assert!(out.is_empty());
+    for (origin, dir, max) in [
+        (Vec3::NAN, Vec3::X, 1.0),
+        (Vec3::ZERO, Vec3::ZERO, 1.0),
+        (Vec3::ZERO, Vec3::new(f32::INFINITY, 0.0, 0.0), 1.0),
+        (Vec3::ZERO, Vec3::X, -1.0),
+        (Vec3::ZERO, Vec3::X, f32::NAN),
+    ] {
+        let ray = marionette_physics::query::Ray::new(origin, dir);
+        assert!(query.ray_cast(&world, &ray, max, &f).is_err_and(refused));
+    }
+    let bad_box = marionette_physics::Aabb::new(Vec3::ONE, Vec3::ZERO);
+    assert!(
+        query
+            .bodies_in_aabb(&world, &bad_box, &f, &mut out)
+            .is_err_and(refused)
     );
     assert!(out.is_empty());
     // Overlaps: both bodies under a long box, sorted by id, filters applied.
     let long = Shape::cuboid(Vec3::new(3.0, 0.3, 0.3));
     let at = Pose::from_translation(Vec3::new(3.0, 0.0, 0.0));
-    query.overlaps(&world, &long, &at, &f, &mut out);
+    query.overlaps(&world, &long, &at, &f, &mut out).unwrap();
     assert_eq!(out, [near, far]);
     out.clear();
-    query.overlaps(
-        &world,
-        &long,
-        &at,
-        &QueryFilter::new().only_dynamic(),
-        &mut out,
-    );
+    query
+        .overlaps(
+            &world,
+            &long,
+            &at,
+            &QueryFilter::new().only_dynamic(),
+            &mut out,
+        )
+        .unwrap();
     assert_eq!(out, [far]);
     let _ = scenes::spawn_ground;
 }

@@ -391,7 +391,11 @@ impl ViewerSession {
     pub fn pick(&self, ray: &Ray) -> Option<(BodyRef, Vec3)> {
         let query = SceneQuery::new(&self.sim.world);
         let filter = QueryFilter::new().only_dynamic();
-        let hit = query.ray_cast(&self.sim.world, ray, 1000.0, &filter)?;
+        // A ray the query refuses (a degenerate camera) picks nothing.
+        let hit = query
+            .ray_cast(&self.sim.world, ray, 1000.0, &filter)
+            .ok()
+            .flatten()?;
         for (c, &e) in self.sim.characters.iter().enumerate() {
             let sup = self
                 .sim
