@@ -42,24 +42,9 @@ struct Trial {
 }
 
 fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
-    let registry = ControllerRegistry::with_builtins();
-    let mut sim: Simulation = SceneFile::single("humanoid", &CONTROLLERS)
-        .build(&registry)
-        .unwrap();
-    sim.run_for(1.0).unwrap();
+    let mut sim = common::pushed_humanoid(&CONTROLLERS, direction_deg, impulse_ns);
     let standing_height = sim.supervisor(0).unwrap().state().com_height;
     let t0 = sim.time;
-    sim.add_push(
-        0,
-        Push {
-            start: t0,
-            body: "pelvis".into(),
-            direction_deg,
-            impulse_ns,
-            duration: 0.2,
-        },
-    )
-    .unwrap();
     let (pelvis, trunk, spine_frame) = {
         let sup = sim.supervisor(0).unwrap();
         let c = sup.character();

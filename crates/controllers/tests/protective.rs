@@ -2,7 +2,7 @@
 //! the pelvis beyond what the ankles hold, its direction within +-30 degrees of straight ahead
 //! and its impulse within +-20 %), the hands meet the ground before the chest.
 
-use marionette_controllers::{ControllerRegistry, Push, SceneFile, Simulation};
+use marionette_controllers::ControllerRegistry;
 
 mod common;
 use common::Seeds;
@@ -23,22 +23,8 @@ struct Fall {
 }
 
 fn fall(controllers: &[&str], direction_deg: f32, impulse_ns: f32) -> Fall {
-    let registry = ControllerRegistry::with_builtins();
-    let scene = SceneFile::single("humanoid", controllers);
-    let mut sim: Simulation = scene.build(&registry).unwrap();
-    sim.run_for(1.0).unwrap();
+    let mut sim = common::pushed_humanoid(controllers, direction_deg, impulse_ns);
     let t0 = sim.time;
-    sim.add_push(
-        0,
-        Push {
-            start: t0,
-            body: "pelvis".into(),
-            direction_deg,
-            impulse_ns,
-            duration: 0.2,
-        },
-    )
-    .unwrap();
     let (hands, chest) = {
         let sup = sim.supervisor(0).unwrap();
         let c = sup.character();
@@ -114,9 +100,8 @@ fn head_caught(f: &Fall) -> bool {
 /// Ten seeded forward falls with and without the controller: with it the hands land first
 /// in at least 7 (the figure) and the head is caught in at least 7; without it the
 /// hands and the chest land together and the head whips into the ground faster than any
-/// protected head arrives (measured: hands at most a frame ahead, 8 of 10 heads at
-/// 4.9-5.6 m/s; protected: hands 0.12-0.85 s ahead, heads 3.2 m/s at worst, 4 of 10 never
-/// touching).
+/// protected head arrives (measured: hands at most a frame ahead, every head at 5.0-5.6 m/s;
+/// protected: heads 4.2 m/s at worst, 4 of 10 never touching).
 #[test]
 fn hands_meet_the_ground_before_the_chest_in_forward_falls() {
     let protected = trials(&["ragdoll", "balance", "protective_fall"]);

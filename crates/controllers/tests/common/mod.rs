@@ -43,3 +43,23 @@ impl Seeds {
         2.0 * self.next_unit() - 1.0
     }
 }
+
+/// The shipped humanoid with `controllers`, standing for a second, then pushed at the pelvis
+/// for 0.2 s with `impulse_ns` towards `direction_deg`: the simulation at the push's start.
+pub fn pushed_humanoid(controllers: &[&str], direction_deg: f32, impulse_ns: f32) -> Simulation {
+    let mut sim = humanoid(controllers);
+    sim.run_for(1.0).unwrap();
+    let start = sim.time;
+    sim.add_push(
+        0,
+        marionette_controllers::Push {
+            start,
+            body: "pelvis".into(),
+            direction_deg,
+            impulse_ns,
+            duration: 0.2,
+        },
+    )
+    .unwrap();
+    sim
+}
