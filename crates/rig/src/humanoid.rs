@@ -48,7 +48,8 @@ pub fn humanoid_properties_path() -> PathBuf {
 /// The hands' moments of inertia are scaled by [`HAND_INERTIA_SCALE`] for the same reason: a
 /// 0.39 kg hand pressed between the ground and the arm in a fall chattered up to the solver's
 /// 100 rad/s speed bound (found by the step checks in ten seeded protective falls; with the
-/// factor the fastest part of those falls turns at 82 rad/s, the unprotected ones at 60).
+/// factor, and the protective fall and the blend mended, the fastest part of those falls turns
+/// at 41-76 rad/s, the unprotected ones at 30-59).
 pub fn humanoid_properties() -> PropertiesFile {
     let mut p = PropertiesFile::default();
     p.header.push(
