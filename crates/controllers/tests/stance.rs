@@ -73,9 +73,15 @@ fn state_in_quiet_stance_obeys_newton() {
     let v0 = sim.supervisor(0).unwrap().state().com_velocity;
     let mut grf_sum = glam::Vec3::ZERO;
     let frames = 60;
+    // The centre of pressure relative to the COM's ground projection, each frame.
+    let mut cop_offsets = Vec::new();
     for _ in 0..frames {
         sim.step().unwrap();
-        grf_sum += sim.supervisor(0).unwrap().state().ground_reaction_force;
+        let sup = sim.supervisor(0).unwrap();
+        let s = sup.state();
+        grf_sum += s.ground_reaction_force;
+        let com = glam::Vec2::new(s.com.x, s.com.z);
+        cop_offsets.push(s.centre_of_pressure.unwrap() - com);
     }
     let sup = sim.supervisor(0).unwrap();
     let s = sup.state();
@@ -99,10 +105,14 @@ fn state_in_quiet_stance_obeys_newton() {
     // omega = sqrt(g / h) with the COM about a metre up.
     assert!((s.omega - (9.81f32 / s.com_height).sqrt()).abs() < 1e-4);
     assert!((0.9..1.1).contains(&s.com_height));
-    // The centre of pressure lies under the COM (static equilibrium).
-    let cop = s.centre_of_pressure.unwrap();
-    let com = glam::Vec2::new(s.com.x, s.com.z);
-    assert!((cop - com).length() < 0.02, "COP {cop} vs COM {com}");
+    // The centre of pressure lies under the COM on average (static equilibrium). In a single
+    // frame it leads the COM by (h / g) times the sway's horizontal acceleration (inverted
+    // pendulum): up to 1 m / 9.81 m/s^2 * 0.3 m/s^2 = 3 cm, plus a centimetre for the contact
+    // patch's resolution; the balance controller's sway moves it 1-3 cm each way.
+    let mean_offset = cop_offsets.iter().sum::<glam::Vec2>() / frames as f32;
+    assert!(mean_offset.length() < 0.01, "mean COP - COM {mean_offset}");
+    let worst = cop_offsets.iter().map(|d| d.length()).fold(0.0, f32::max);
+    assert!(worst < 0.04, "COP {worst} m from the COM in one frame");
     // Joints closed to within a few millimetres under the body's weight.
     assert!(
         s.max_joint_separation < 0.005,

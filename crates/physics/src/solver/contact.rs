@@ -22,6 +22,12 @@
 //! that one Gauss-Seidel pass failed to stop. An anchor more than [`MAX_ANCHOR_DRIFT`] off,
 //! or a point that slides (its friction at the Coulomb limit) or lifts off, is re-anchored
 //! where it is.
+//!
+//! Each row keeps its angular Jacobians `rA x d`, `rB x d` and their images under the inverse
+//! inertias, `IA^-1 (rA x d)`, `IB^-1 (rB x d)`, from `prepare`: the lever arms and the world
+//! inertias are fixed for the step, so a pass reads velocities and applies an impulse with dot
+//! products and scaled adds only (no matrix product or cross product per row), and touches
+//! nothing of the bodies but their velocities and inverse masses.
 
 use glam::Vec3;
 
@@ -34,6 +40,97 @@ pub const MAX_ANCHOR_DRIFT: f32 = 0.01;
 
 /// A point slides when its friction impulse reaches this fraction of the Coulomb limit.
 const SLIDING_FRACTION: f32 = 0.98;
+
+/// One row's angular Jacobians for a direction `d` (the normal or a tangent), fixed for the
+/// step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactRow {
+    /// `anchor_a x d` (m): A's angular velocity along it is A's share of the row's speed.
+    pub lever_a: Vec3,
+    /// `anchor_b x d` (m).
+    pub lever_b: Vec3,
+    /// `IA^-1 (anchor_a x d)` (1/(kg m)): A's angular velocity change per unit impulse.
+    pub angular_a: Vec3,
+    /// `IB^-1 (anchor_b x d)` (1/(kg m)).
+    pub angular_b: Vec3,
+}
+
+impl ContactRow {
+    /// The row for direction `d` at lever arms `ra`, `rb` and its effective mass (kg; 0 when
+    /// neither body can move along it).
+    #[inline(always)]
+    fn new(a: &SolverBody, b: &SolverBody, ra: Vec3, rb: Vec3, d: Vec3) -> (ContactRow, f32) {
+        let (lever_a, lever_b) = (ra.cross(d), rb.cross(d));
+        let row = ContactRow {
+            lever_a,
+            lever_b,
+            angular_a: a.inv_inertia * lever_a,
+            angular_b: b.inv_inertia * lever_b,
+        };
+        let k = a.inv_mass + b.inv_mass + lever_a.dot(row.angular_a) + lever_b.dot(row.angular_b);
+        (row, if k > 0.0 { 1.0 / k } else { 0.0 })
+    }
+
+    /// The relative speed along the row (B's point minus A's, m/s); `dv_linear` is
+    /// `dot(d, vB - vA)`.
+    #[inline(always)]
+    fn speed(&self, dv_linear: f32, v: &PairVelocities) -> f32 {
+        dv_linear + self.lever_b.dot(v.angular_b) - self.lever_a.dot(v.angular_a)
+    }
+
+    /// Applies `lambda` (N s) of the row's angular part, equal and opposite.
+    #[inline(always)]
+    fn apply_angular(&self, lambda: f32, v: &mut PairVelocities) {
+        v.angular_a -= self.angular_a * lambda;
+        v.angular_b += self.angular_b * lambda;
+    }
+}
+
+/// The velocities of a constraint's two bodies while a pass works on them, with their inverse
+/// masses: all a contact pass reads or writes of the bodies.
+#[derive(Clone, Copy, Debug)]
+struct PairVelocities {
+    linear_a: Vec3,
+    angular_a: Vec3,
+    linear_b: Vec3,
+    angular_b: Vec3,
+    inv_mass_a: f32,
+    inv_mass_b: f32,
+}
+
+impl PairVelocities {
+    #[inline(always)]
+    fn load(bodies: &[SolverBody], ia: usize, ib: usize) -> PairVelocities {
+        let (a, b) = (&bodies[ia], &bodies[ib]);
+        PairVelocities {
+            linear_a: a.linear_velocity,
+            angular_a: a.angular_velocity,
+            linear_b: b.linear_velocity,
+            angular_b: b.angular_velocity,
+            inv_mass_a: a.inv_mass,
+            inv_mass_b: b.inv_mass,
+        }
+    }
+
+    /// Writes the velocities back. A static body (inverse mass and inertia zero) is never
+    /// changed by an impulse, so writing it back is harmless, and A == B never happens.
+    #[inline(always)]
+    fn store(&self, bodies: &mut [SolverBody], ia: usize, ib: usize) {
+        let a = &mut bodies[ia];
+        a.linear_velocity = self.linear_a;
+        a.angular_velocity = self.angular_a;
+        let b = &mut bodies[ib];
+        b.linear_velocity = self.linear_b;
+        b.angular_velocity = self.angular_b;
+    }
+
+    /// Applies the linear impulse `p` (N s), -p on A and +p on B.
+    #[inline(always)]
+    fn apply_linear(&mut self, p: Vec3) {
+        self.linear_a -= p * self.inv_mass_a;
+        self.linear_b += p * self.inv_mass_b;
+    }
+}
 
 /// One point of a contact constraint.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -52,6 +149,8 @@ pub struct ContactConstraintPoint {
     pub normal_mass: f32,
     /// Effective masses of the two tangent rows (kg).
     pub tangent_mass: [f32; 2],
+    /// The rows' angular Jacobians: normal, tangent 1, tangent 2.
+    pub rows: [ContactRow; 3],
     /// Accumulated normal impulse (N s).
     pub normal_impulse: f32,
     /// Accumulated tangent impulses (N s).
@@ -179,15 +278,9 @@ impl ContactConstraint {
         for (p, input) in c.points.iter_mut().zip(inputs) {
             let ra = input.world_point - com_a;
             let rb = input.world_point - com_b;
-            let row_mass = |dir: Vec3| {
-                let rna = ra.cross(dir);
-                let rnb = rb.cross(dir);
-                let k = a.inv_mass
-                    + b.inv_mass
-                    + rna.dot(a.inv_inertia * rna)
-                    + rnb.dot(b.inv_inertia * rnb);
-                if k > 0.0 { 1.0 / k } else { 0.0 }
-            };
+            let (normal_row, normal_mass) = ContactRow::new(a, b, ra, rb, normal);
+            let (t1_row, t1_mass) = ContactRow::new(a, b, ra, rb, t1);
+            let (t2_row, t2_mass) = ContactRow::new(a, b, ra, rb, t2);
             let (body_ra, body_rb) = (qa_inv * ra, qb_inv * rb);
             // The anchors' tangential offset now; a fresh or far anchor starts at the point.
             let mut friction_anchor = (body_ra, body_rb);
@@ -211,8 +304,9 @@ impl ContactConstraint {
                 step_normal_impulse: 0.0,
                 step_friction_impulse: Vec3::ZERO,
                 base_separation: input.separation - normal.dot(rb - ra),
-                normal_mass: row_mass(normal),
-                tangent_mass: [row_mass(t1), row_mass(t2)],
+                normal_mass,
+                tangent_mass: [t1_mass, t2_mass],
+                rows: [normal_row, t1_row, t2_row],
                 normal_impulse: input.normal_impulse,
                 tangent_impulse: [
                     input.friction_impulse.dot(t1),
@@ -228,17 +322,22 @@ impl ContactConstraint {
     /// Applies the accumulated impulses of the previous step.
     pub fn warm_start(&self, bodies: &mut [SolverBody]) {
         let (ia, ib) = (self.body_a as usize, self.body_b as usize);
-        let (mut a, mut b) = (bodies[ia], bodies[ib]);
-        a.apply_angular_impulse(-self.rolling_impulse);
-        b.apply_angular_impulse(self.rolling_impulse);
-        for p in &self.points[..self.count as usize] {
-            let impulse = self.normal * p.normal_impulse
-                + self.tangents[0] * p.tangent_impulse[0]
-                + self.tangents[1] * p.tangent_impulse[1];
-            a.apply_impulse(-impulse, p.anchor_a);
-            b.apply_impulse(impulse, p.anchor_b);
+        let mut v = PairVelocities::load(bodies, ia, ib);
+        if self.rolling_lever > 0.0 {
+            v.angular_a -= bodies[ia].inv_inertia * self.rolling_impulse;
+            v.angular_b += bodies[ib].inv_inertia * self.rolling_impulse;
         }
-        write_pair(bodies, ia, ib, &a, &b);
+        let (n, t1, t2) = (self.normal, self.tangents[0], self.tangents[1]);
+        let mut linear = Vec3::ZERO;
+        for p in &self.points[..self.count as usize] {
+            let (ln, lt) = (p.normal_impulse, p.tangent_impulse);
+            linear += n * ln + t1 * lt[0] + t2 * lt[1];
+            p.rows[0].apply_angular(ln, &mut v);
+            p.rows[1].apply_angular(lt[0], &mut v);
+            p.rows[2].apply_angular(lt[1], &mut v);
+        }
+        v.apply_linear(linear);
+        v.store(bodies, ia, ib);
     }
 
     /// One pass over the rows; `use_bias` false is the relax pass (rigid, no position bias).
@@ -252,7 +351,7 @@ impl ContactConstraint {
         refresh: bool,
     ) {
         let (ia, ib) = (self.body_a as usize, self.body_b as usize);
-        let (mut a, mut b) = (bodies[ia], bodies[ib]);
+        let mut v = PairVelocities::load(bodies, ia, ib);
         let n = self.normal;
         let count = self.count as usize;
 
@@ -261,19 +360,20 @@ impl ContactConstraint {
             let total_normal: f32 = self.points[..count].iter().map(|p| p.normal_impulse).sum();
             let limit = self.rolling_lever * total_normal;
             let old = self.rolling_impulse;
-            let mut new = old - self.rolling_mass * (b.angular_velocity - a.angular_velocity);
+            let mut new = old - self.rolling_mass * (v.angular_b - v.angular_a);
             let len2 = new.length_squared();
             if len2 > limit * limit {
                 new *= limit / len2.sqrt();
             }
             self.rolling_impulse = new;
-            a.apply_angular_impulse(-(new - old));
-            b.apply_angular_impulse(new - old);
+            v.angular_a -= bodies[ia].inv_inertia * (new - old);
+            v.angular_b += bodies[ib].inv_inertia * (new - old);
         }
 
         // Each point's relative displacement within the step, for the biased rows. Impulses
         // change velocities only, so it holds for both loops below.
         if refresh || !self.offsets_valid {
+            let (a, b) = (&bodies[ia], &bodies[ib]);
             for (o, p) in self.offsets.iter_mut().zip(&self.points[..count]) {
                 let ra = a.rotation * p.body_anchor_a;
                 let rb = b.rotation * p.body_anchor_b;
@@ -285,8 +385,17 @@ impl ContactConstraint {
 
         // Friction first: non-penetration, solved last, has the final word.
         let (t1, t2) = (self.tangents[0], self.tangents[1]);
+        let (mass_scale, impulse_scale) = if use_bias {
+            (self.softness.mass_scale, self.softness.impulse_scale)
+        } else {
+            (1.0, 0.0)
+        };
         for (p, &d) in self.points[..count].iter_mut().zip(&offsets) {
-            let dv = b.point_velocity(p.anchor_b) - a.point_velocity(p.anchor_a);
+            let dv = v.linear_b - v.linear_a;
+            let speed = [
+                p.rows[1].speed(dv.dot(t1), &v),
+                p.rows[2].speed(dv.dot(t2), &v),
+            ];
             let limit = self.friction * p.normal_impulse;
             let old = p.tangent_impulse;
             // Biased: pull the static-friction anchors together, softly; relaxed: rigid.
@@ -297,18 +406,18 @@ impl ContactConstraint {
                         rate * (d.dot(t1) + p.base_drift[0]),
                         rate * (d.dot(t2) + p.base_drift[1]),
                     ],
-                    self.softness.mass_scale,
-                    self.softness.impulse_scale,
+                    mass_scale,
+                    impulse_scale,
                 )
             } else {
                 ([0.0; 2], 1.0, 0.0)
             };
             let mut new = [
                 old[0]
-                    - p.tangent_mass[0] * mass_scale * (dv.dot(t1) + bias[0])
+                    - p.tangent_mass[0] * mass_scale * (speed[0] + bias[0])
                     - impulse_scale * old[0],
                 old[1]
-                    - p.tangent_mass[1] * mass_scale * (dv.dot(t2) + bias[1])
+                    - p.tangent_mass[1] * mass_scale * (speed[1] + bias[1])
                     - impulse_scale * old[1],
             ];
             let len2 = new[0] * new[0] + new[1] * new[1];
@@ -317,10 +426,10 @@ impl ContactConstraint {
                 new = [new[0] * s, new[1] * s];
             }
             p.tangent_impulse = new;
-            let impulse =
-                self.tangents[0] * (new[0] - old[0]) + self.tangents[1] * (new[1] - old[1]);
-            a.apply_impulse(-impulse, p.anchor_a);
-            b.apply_impulse(impulse, p.anchor_b);
+            let delta = [new[0] - old[0], new[1] - old[1]];
+            v.apply_linear(t1 * delta[0] + t2 * delta[1]);
+            p.rows[1].apply_angular(delta[0], &mut v);
+            p.rows[2].apply_angular(delta[1], &mut v);
         }
 
         for (p, &d) in self.points[..count].iter_mut().zip(&offsets) {
@@ -333,24 +442,23 @@ impl ContactConstraint {
                 let c = (s + params.slop).min(0.0);
                 (
                     (self.softness.bias_rate * c).max(-params.push_max),
-                    self.softness.mass_scale,
-                    self.softness.impulse_scale,
+                    mass_scale,
+                    impulse_scale,
                 )
             } else {
                 (0.0, 1.0, 0.0)
             };
-            let vn = n.dot(b.point_velocity(p.anchor_b) - a.point_velocity(p.anchor_a));
+            let vn = p.rows[0].speed(n.dot(v.linear_b - v.linear_a), &v);
             let impulse =
                 -p.normal_mass * mass_scale * (vn + bias) - impulse_scale * p.normal_impulse;
             let new = (p.normal_impulse + impulse).max(0.0);
             let delta = new - p.normal_impulse;
             p.normal_impulse = new;
             p.max_normal_impulse = p.max_normal_impulse.max(new);
-            let pv = n * delta;
-            a.apply_impulse(-pv, p.anchor_a);
-            b.apply_impulse(pv, p.anchor_b);
+            v.apply_linear(n * delta);
+            p.rows[0].apply_angular(delta, &mut v);
         }
-        write_pair(bodies, ia, ib, &a, &b);
+        v.store(bodies, ia, ib);
     }
 
     /// Adds this substep's accumulated impulses to the step's totals (after the relax pass).
@@ -369,7 +477,7 @@ impl ContactConstraint {
             return;
         }
         let (ia, ib) = (self.body_a as usize, self.body_b as usize);
-        let (mut a, mut b) = (bodies[ia], bodies[ib]);
+        let mut v = PairVelocities::load(bodies, ia, ib);
         let n = self.normal;
         // A few passes: the points of one face are coupled through the body's rotation, and
         // one sequential pass leaves the bounce short of `e v`.
@@ -378,19 +486,18 @@ impl ContactConstraint {
                 if p.relative_velocity > -threshold || p.max_normal_impulse == 0.0 {
                     continue;
                 }
-                let vn = n.dot(b.point_velocity(p.anchor_b) - a.point_velocity(p.anchor_a));
+                let vn = p.rows[0].speed(n.dot(v.linear_b - v.linear_a), &v);
                 let impulse = -p.normal_mass * (vn + self.restitution * p.relative_velocity);
                 let new = (p.normal_impulse + impulse).max(0.0);
                 let delta = new - p.normal_impulse;
                 p.normal_impulse = new;
                 p.step_normal_impulse += delta;
                 p.max_normal_impulse = p.max_normal_impulse.max(new);
-                let pv = n * delta;
-                a.apply_impulse(-pv, p.anchor_a);
-                b.apply_impulse(pv, p.anchor_b);
+                v.apply_linear(n * delta);
+                p.rows[0].apply_angular(delta, &mut v);
             }
         }
-        write_pair(bodies, ia, ib, &a, &b);
+        v.store(bodies, ia, ib);
     }
 
     /// The static-friction anchor point `i` carries into the next step: kept while it
