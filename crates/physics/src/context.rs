@@ -846,16 +846,16 @@ impl PhysicsContext {
             s.kinds.push(body.kind);
             s.sleeping.push(body.sleep.sleeping);
             s.solver_bodies.push(SolverBody {
-                linear_velocity: lin,
-                angular_velocity: ang,
-                delta_position: Vec3::ZERO,
+                linear_velocity: lin.into(),
+                angular_velocity: ang.into(),
+                delta_position: glam::Vec3A::ZERO,
                 rotation,
                 inv_mass,
-                inv_inertia,
+                inv_inertia: inv_inertia.into(),
             });
             s.integration.push(BodyIntegration {
-                linear_acceleration,
-                angular_acceleration,
+                linear_acceleration: linear_acceleration.into(),
+                angular_acceleration: angular_acceleration.into(),
                 linear_damping: body.linear_damping,
                 angular_damping: body.angular_damping,
                 moves: body.kind != BodyKind::Static,
@@ -1250,11 +1250,11 @@ impl PhysicsContext {
             // Woken by its island this step.
             body.sleep.sleeping = false;
             let b = &s.solver_bodies[i];
-            let com = s.world_com[i] + b.delta_position;
+            let com = s.world_com[i] + Vec3::from(b.delta_position);
             pose.rotation = b.rotation;
             pose.position = com - b.rotation * body.local_com();
-            vel.linear = b.linear_velocity;
-            vel.angular = b.angular_velocity;
+            vel.linear = b.linear_velocity.into();
+            vel.angular = b.angular_velocity.into();
             if let Some(f) = force {
                 *f = ExternalForce::default();
             }

@@ -6,7 +6,7 @@
 //! is awake as a whole, which is how touching, joining or pushing wakes sleepers. After the
 //! step an island whose bodies have all been slow for `time_to_sleep` falls asleep.
 
-use glam::Vec3;
+use glam::Vec3A;
 
 use crate::components::{BodyKind, RigidBody, Velocity};
 use crate::context::{Contact, Scratch};
@@ -95,7 +95,7 @@ impl Islands {
                 let (k, d) = if dynamic(a as usize) { (b, a) } else { (a, b) };
                 let kb = &s.solver_bodies[k as usize];
                 if s.kinds[k as usize] == BodyKind::Kinematic
-                    && (kb.linear_velocity != Vec3::ZERO || kb.angular_velocity != Vec3::ZERO)
+                    && (kb.linear_velocity != Vec3A::ZERO || kb.angular_velocity != Vec3A::ZERO)
                 {
                     s.sleeping[d as usize] = false;
                 }

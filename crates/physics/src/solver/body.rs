@@ -4,54 +4,57 @@
 //! (`delta_position`) so that contact and joint errors are computed from small numbers
 //! far from the origin too; rotations are the current world rotation of the body frame.
 //! Static bodies have zero inverse mass and are never integrated, so no row needs a branch.
+//! Vectors and the inverse inertia are 16-byte SIMD types (`Vec3A`, `Mat3A`): the rows do the
+//! same IEEE operations in the same order as with scalar vectors (bit-identical results) in
+//! fewer instructions.
 
-use glam::{Mat3, Quat, Vec3};
+use glam::{Mat3A, Quat, Vec3A};
 
 /// The hot state of one body during a step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverBody {
     /// Linear velocity of the centre of mass (m/s).
-    pub linear_velocity: Vec3,
+    pub linear_velocity: Vec3A,
     /// Angular velocity (rad/s).
-    pub angular_velocity: Vec3,
+    pub angular_velocity: Vec3A,
     /// Change of the world centre of mass since the start of the step (m).
-    pub delta_position: Vec3,
+    pub delta_position: Vec3A,
     /// Current world rotation of the body frame.
     pub rotation: Quat,
     /// Inverse mass (1/kg); 0 for static, kinematic and sleeping bodies.
     pub inv_mass: f32,
     /// World inverse inertia (1/(kg m^2)), fixed for the step.
-    pub inv_inertia: Mat3,
+    pub inv_inertia: Mat3A,
 }
 
 impl SolverBody {
     /// A body that never moves.
     pub const STATIC: SolverBody = SolverBody {
-        linear_velocity: Vec3::ZERO,
-        angular_velocity: Vec3::ZERO,
-        delta_position: Vec3::ZERO,
+        linear_velocity: Vec3A::ZERO,
+        angular_velocity: Vec3A::ZERO,
+        delta_position: Vec3A::ZERO,
         rotation: Quat::IDENTITY,
         inv_mass: 0.0,
-        inv_inertia: Mat3::ZERO,
+        inv_inertia: Mat3A::ZERO,
     };
 
     /// Applies an impulse `p` (N s) at lever arm `r` (m, from the centre of mass), with `sign`
     /// +1 or -1.
     #[inline(always)]
-    pub fn apply_impulse(&mut self, p: Vec3, r: Vec3) {
+    pub fn apply_impulse(&mut self, p: Vec3A, r: Vec3A) {
         self.linear_velocity += self.inv_mass * p;
         self.angular_velocity += self.inv_inertia * r.cross(p);
     }
 
     /// Applies an angular impulse (N m s).
     #[inline(always)]
-    pub fn apply_angular_impulse(&mut self, l: Vec3) {
+    pub fn apply_angular_impulse(&mut self, l: Vec3A) {
         self.angular_velocity += self.inv_inertia * l;
     }
 
     /// Velocity of the material point at lever arm `r` (m/s).
     #[inline(always)]
-    pub fn point_velocity(&self, r: Vec3) -> Vec3 {
+    pub fn point_velocity(&self, r: Vec3A) -> Vec3A {
         self.linear_velocity + self.angular_velocity.cross(r)
     }
 }
@@ -60,9 +63,9 @@ impl SolverBody {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BodyIntegration {
     /// Constant linear acceleration: gravity times scale (m/s^2) plus force / mass.
-    pub linear_acceleration: Vec3,
+    pub linear_acceleration: Vec3A,
     /// Constant angular acceleration from the applied torque (rad/s^2).
-    pub angular_acceleration: Vec3,
+    pub angular_acceleration: Vec3A,
     /// Linear damping (1/s).
     pub linear_damping: f32,
     /// Angular damping (1/s).
@@ -104,7 +107,7 @@ pub fn integrate_velocities(
 /// step's inputs are checked finite), becomes zero, so no NaN ever reaches a pose, and sets
 /// `bad`, so the step can say which body it was.
 #[inline(always)]
-pub(crate) fn clamp_speed(v: Vec3, max: f32, bad: &mut bool) -> Vec3 {
+pub(crate) fn clamp_speed(v: Vec3A, max: f32, bad: &mut bool) -> Vec3A {
     let len2 = v.length_squared();
     if len2 <= max * max {
         v
@@ -112,7 +115,7 @@ pub(crate) fn clamp_speed(v: Vec3, max: f32, bad: &mut bool) -> Vec3 {
         v * (max / len2.sqrt())
     } else {
         *bad = true;
-        Vec3::ZERO
+        Vec3A::ZERO
     }
 }
 

@@ -62,13 +62,14 @@ impl ContactRow {
     /// neither body can move along it).
     #[inline(always)]
     fn new(a: &SolverBody, b: &SolverBody, ra: Vec3, rb: Vec3, d: Vec3) -> (ContactRow, f32) {
+        let (ra, rb, d) = (Vec3A::from(ra), Vec3A::from(rb), Vec3A::from(d));
         let (lever_a, lever_b) = (ra.cross(d), rb.cross(d));
         let (angular_a, angular_b) = (a.inv_inertia * lever_a, b.inv_inertia * lever_b);
         let row = ContactRow {
-            lever_a: lever_a.into(),
-            lever_b: lever_b.into(),
-            angular_a: angular_a.into(),
-            angular_b: angular_b.into(),
+            lever_a,
+            lever_b,
+            angular_a,
+            angular_b,
         };
         let k = a.inv_mass + b.inv_mass + lever_a.dot(angular_a) + lever_b.dot(angular_b);
         (row, if k > 0.0 { 1.0 / k } else { 0.0 })
@@ -106,10 +107,10 @@ impl PairVelocities {
     fn load(bodies: &[SolverBody], ia: usize, ib: usize) -> PairVelocities {
         let (a, b) = (&bodies[ia], &bodies[ib]);
         PairVelocities {
-            linear_a: a.linear_velocity.into(),
-            angular_a: a.angular_velocity.into(),
-            linear_b: b.linear_velocity.into(),
-            angular_b: b.angular_velocity.into(),
+            linear_a: a.linear_velocity,
+            angular_a: a.angular_velocity,
+            linear_b: b.linear_velocity,
+            angular_b: b.angular_velocity,
             inv_mass_a: a.inv_mass,
             inv_mass_b: b.inv_mass,
         }
@@ -120,11 +121,11 @@ impl PairVelocities {
     #[inline(always)]
     fn store(&self, bodies: &mut [SolverBody], ia: usize, ib: usize) {
         let a = &mut bodies[ia];
-        a.linear_velocity = self.linear_a.into();
-        a.angular_velocity = self.angular_a.into();
+        a.linear_velocity = self.linear_a;
+        a.angular_velocity = self.angular_a;
         let b = &mut bodies[ib];
-        b.linear_velocity = self.linear_b.into();
-        b.angular_velocity = self.angular_b.into();
+        b.linear_velocity = self.linear_b;
+        b.angular_velocity = self.angular_b;
     }
 
     /// Applies the linear impulse `p` (N s), -p on A and +p on B.
@@ -205,7 +206,7 @@ pub struct ContactConstraint {
     /// Each point's relative displacement within the step (B's anchor minus A's, m, world) at
     /// the bodies' current positions. Positions only change when the solver integrates them,
     /// so one evaluation per substep serves the relax pass and the next substep's solve.
-    offsets: [Vec3; 4],
+    offsets: [Vec3A; 4],
     offsets_valid: bool,
 }
 
@@ -267,14 +268,14 @@ impl ContactConstraint {
             softness,
             rolling_lever,
             rolling_mass: if rolling_lever > 0.0 {
-                crate::math::invert_or_zero(a.inv_inertia + b.inv_inertia)
+                crate::math::invert_or_zero(glam::Mat3::from(a.inv_inertia + b.inv_inertia))
             } else {
                 glam::Mat3::ZERO
             },
             rolling_impulse: Vec3::ZERO,
             count: inputs.len().min(4) as u32,
             points: Default::default(),
-            offsets: [Vec3::ZERO; 4],
+            offsets: [Vec3A::ZERO; 4],
             offsets_valid: false,
         };
         let (qa_inv, qb_inv) = (a.rotation.inverse(), b.rotation.inverse());
@@ -316,7 +317,8 @@ impl ContactConstraint {
                     input.friction_impulse.dot(t2),
                 ],
                 max_normal_impulse: 0.0,
-                relative_velocity: normal.dot(b.point_velocity(rb) - a.point_velocity(ra)),
+                relative_velocity: Vec3A::from(normal)
+                    .dot(b.point_velocity(rb.into()) - a.point_velocity(ra.into())),
             };
         }
         c
@@ -327,8 +329,9 @@ impl ContactConstraint {
         let (ia, ib) = (self.body_a as usize, self.body_b as usize);
         let mut v = PairVelocities::load(bodies, ia, ib);
         if self.rolling_lever > 0.0 {
-            v.angular_a -= Vec3A::from(bodies[ia].inv_inertia * self.rolling_impulse);
-            v.angular_b += Vec3A::from(bodies[ib].inv_inertia * self.rolling_impulse);
+            let rolling = Vec3A::from(self.rolling_impulse);
+            v.angular_a -= bodies[ia].inv_inertia * rolling;
+            v.angular_b += bodies[ib].inv_inertia * rolling;
         }
         let (n, t1, t2) = (
             Vec3A::from(self.normal),
@@ -373,8 +376,9 @@ impl ContactConstraint {
                 new *= limit / len2.sqrt();
             }
             self.rolling_impulse = new;
-            v.angular_a -= Vec3A::from(bodies[ia].inv_inertia * (new - old));
-            v.angular_b += Vec3A::from(bodies[ib].inv_inertia * (new - old));
+            let change = Vec3A::from(new - old);
+            v.angular_a -= bodies[ia].inv_inertia * change;
+            v.angular_b += bodies[ib].inv_inertia * change;
         }
 
         // Each point's relative displacement within the step, for the biased rows. Impulses
@@ -382,13 +386,13 @@ impl ContactConstraint {
         if refresh || !self.offsets_valid {
             let (a, b) = (&bodies[ia], &bodies[ib]);
             for (o, p) in self.offsets.iter_mut().zip(&self.points[..count]) {
-                let ra = a.rotation * p.body_anchor_a;
-                let rb = b.rotation * p.body_anchor_b;
+                let ra = Vec3A::from(a.rotation * p.body_anchor_a);
+                let rb = Vec3A::from(b.rotation * p.body_anchor_b);
                 *o = (b.delta_position - a.delta_position) + (rb - ra);
             }
             self.offsets_valid = true;
         }
-        let offsets = self.offsets.map(Vec3A::from);
+        let offsets = self.offsets;
 
         // Friction first: non-penetration, solved last, has the final word.
         let (t1, t2) = (Vec3A::from(self.tangents[0]), Vec3A::from(self.tangents[1]));

@@ -22,7 +22,7 @@
 //! row is speculative (it only stops the axis from crossing the limit within the substep), so
 //! nothing toggles between frames.
 
-use glam::{Mat3, Quat, Vec3};
+use glam::{Mat3, Mat3A, Quat, Vec3, Vec3A};
 
 use super::body::SolverBody;
 use super::contact::write_pair;
@@ -131,9 +131,9 @@ pub struct JointConstraint {
     angular_all_locked: bool,
     /// Inverse of the point block's K at the start of the step (the lever arms turn little
     /// within a step; solving with a fixed K is the usual trade for not inverting per pass).
-    point_mass: Mat3,
+    point_mass: Mat3A,
     /// Inverse of the rotation block's K (`IA^-1 + IB^-1`), fixed for the step.
-    rotation_mass: Mat3,
+    rotation_mass: Mat3A,
     /// The geometry at the bodies' current positions. Positions only change when the solver
     /// integrates them, so one evaluation per substep serves the relax pass and the next
     /// substep's warm start and solve.
@@ -160,16 +160,16 @@ enum DriveRow {
 /// The joint's geometry at the bodies' current state.
 #[derive(Clone, Copy, Debug, Default)]
 struct Geometry {
-    ra: Vec3,
-    rb: Vec3,
-    d: Vec3,
-    linear_axes: [Vec3; 3],
+    ra: Vec3A,
+    rb: Vec3A,
+    d: Vec3A,
+    linear_axes: [Vec3A; 3],
     /// World rows of twist, swing Y, swing Z (the twist row scaled to be exact).
-    angular_axes: [Vec3; 3],
+    angular_axes: [Vec3A; 3],
     /// Twist angle and swing rotation-vector components (rad).
     angles: [f32; 3],
     /// Rotation error of frame B from frame A (world rotation vector).
-    rotation_error: Vec3,
+    rotation_error: Vec3A,
     /// World rotation of frame A.
     frame_a_rotation: Quat,
     /// Relative rotation of frame B in frame A.
@@ -187,7 +187,7 @@ enum Rows {
 /// Applies a joint's linear impulse (at B's anchor; A's lever is rA + d) and angular impulse,
 /// equal and opposite, to the pair.
 #[inline(always)]
-fn apply_pair(a: &mut SolverBody, b: &mut SolverBody, g: &Geometry, linear: Vec3, angular: Vec3) {
+fn apply_pair(a: &mut SolverBody, b: &mut SolverBody, g: &Geometry, linear: Vec3A, angular: Vec3A) {
     a.apply_impulse(-linear, g.ra + g.d);
     b.apply_impulse(linear, g.rb);
     a.apply_angular_impulse(-angular);
@@ -277,8 +277,8 @@ impl JointConstraint {
             linear_all_locked: joint.linear.iter().all(locked),
             angular_all_locked: joint.angular.iter().all(locked)
                 && joint.orientation_drive.is_none(),
-            point_mass: Mat3::ZERO,
-            rotation_mass: Mat3::ZERO,
+            point_mass: Mat3A::ZERO,
+            rotation_mass: Mat3A::ZERO,
             geometry: Geometry::default(),
             geometry_valid: false,
             drive_rows: [DriveRow::Unknown; 9],
@@ -296,13 +296,14 @@ impl JointConstraint {
                 skew(a.rotation * self.frame_a.position),
                 skew(b.rotation * self.frame_b.position),
             );
+            let (ia, ib) = (Mat3::from(a.inv_inertia), Mat3::from(b.inv_inertia));
             let k = Mat3::from_diagonal(Vec3::splat(a.inv_mass + b.inv_mass))
-                - sa * a.inv_inertia * sa
-                - sb * b.inv_inertia * sb;
-            self.point_mass = invert_or_zero(k);
+                - sa * ia * sa
+                - sb * ib * sb;
+            self.point_mass = invert_or_zero(k).into();
         }
         if self.angular_all_locked {
-            self.rotation_mass = invert_or_zero(a.inv_inertia + b.inv_inertia);
+            self.rotation_mass = invert_or_zero(Mat3::from(a.inv_inertia + b.inv_inertia)).into();
         }
     }
 
@@ -340,13 +341,13 @@ impl JointConstraint {
     }
 
     fn geometry(&self, a: &SolverBody, b: &SolverBody) -> Geometry {
-        let ra = a.rotation * self.frame_a.position;
-        let rb = b.rotation * self.frame_b.position;
-        let d = self.com_offset + (b.delta_position - a.delta_position) + (rb - ra);
+        let ra = Vec3A::from(a.rotation * self.frame_a.position);
+        let rb = Vec3A::from(b.rotation * self.frame_b.position);
+        let d = Vec3A::from(self.com_offset) + (b.delta_position - a.delta_position) + (rb - ra);
         // Products of unit quaternions (the integrator normalises the bodies' rotations).
         let qa = a.rotation * self.frame_a.rotation;
         let qb = b.rotation * self.frame_b.rotation;
-        let ma = Mat3::from_quat(qa);
+        let ma = Mat3A::from_quat(qa);
         let mut relative = qa.conjugate() * qb;
         if relative.w < 0.0 {
             relative = -relative;
@@ -367,16 +368,20 @@ impl JointConstraint {
         let twist_row = (Vec3::X + b_axis) / (1.0 + b_axis.x).max(0.02);
         // Only the all-locked rotation block needs the full error (an atan2 saved otherwise).
         let rotation_error = if self.angular_all_locked {
-            rotation_vector((qb * qa.conjugate()).normalize())
+            rotation_vector((qb * qa.conjugate()).normalize()).into()
         } else {
-            Vec3::ZERO
+            Vec3A::ZERO
         };
         Geometry {
             ra,
             rb,
             d,
             linear_axes: [ma.x_axis, ma.y_axis, ma.z_axis],
-            angular_axes: [ma * twist_row, ma * swing_rows[0], ma * swing_rows[1]],
+            angular_axes: [
+                ma * Vec3A::from(twist_row),
+                ma * Vec3A::from(swing_rows[0]),
+                ma * Vec3A::from(swing_rows[1]),
+            ],
             angles: [twist_angle, swing_angles[0], swing_angles[1]],
             rotation_error,
             frame_a_rotation: qa,
@@ -404,7 +409,7 @@ impl JointConstraint {
     }
 
     /// The linear (at B's anchor) and angular impulse of the accumulated impulses of `rows`.
-    fn warm_impulses(&self, g: &Geometry, rows: Rows) -> (Vec3, Vec3) {
+    fn warm_impulses(&self, g: &Geometry, rows: Rows) -> (Vec3A, Vec3A) {
         let imp = &self.impulses;
         let hard = rows != Rows::Drives;
         let per_axis = |l: [f32; 3]| match rows {
@@ -412,11 +417,15 @@ impl JointConstraint {
             Rows::Hard => l[0] - l[1],
             Rows::Drives => l[2],
         };
-        let mut linear = if hard { imp.point } else { Vec3::ZERO };
+        let mut linear = if hard { imp.point.into() } else { Vec3A::ZERO };
         for k in 0..3 {
             linear += g.linear_axes[k] * per_axis(imp.linear[k]);
         }
-        let mut angular = if hard { imp.rotation } else { Vec3::ZERO };
+        let mut angular = if hard {
+            imp.rotation.into()
+        } else {
+            Vec3A::ZERO
+        };
         for k in 0..3 {
             angular += g.angular_axes[k] * per_axis(imp.angular[k]);
         }
@@ -428,7 +437,7 @@ impl JointConstraint {
                 .orientation_axes(g)
                 .iter()
                 .zip(imp.orientation.to_array())
-                .fold(Vec3::ZERO, |s, (ax, l)| s + *ax * l);
+                .fold(Vec3A::ZERO, |s, (ax, l)| s + *ax * l);
         }
         (linear, angular)
     }
@@ -646,7 +655,7 @@ impl JointConstraint {
     }
 
     /// The cone row: world axis (pointing into the cone) and position error (>= 0 inside).
-    fn cone_axis(&self, g: &Geometry) -> Option<(Vec3, f32)> {
+    fn cone_axis(&self, g: &Geometry) -> Option<(Vec3A, f32)> {
         if self.swing_limit != SwingLimit::Cone {
             return None;
         }
@@ -669,19 +678,20 @@ impl JointConstraint {
         Some((world, (1.0 - r) / grad_len))
     }
 
-    fn orientation_axes(&self, g: &Geometry) -> [Vec3; 3] {
+    fn orientation_axes(&self, g: &Geometry) -> [Vec3A; 3] {
         let target = self
             .orientation_drive
             .map(|d| d.target)
             .unwrap_or(Quat::IDENTITY);
         let m = Mat3::from_quat(g.frame_a_rotation * target);
-        [m.x_axis, m.y_axis, m.z_axis]
+        [m.x_axis.into(), m.y_axis.into(), m.z_axis.into()]
     }
 
     /// World linear axes of frame A at these bodies' state (for reports).
     pub fn world_linear_axes(&self, bodies: &[SolverBody]) -> [Vec3; 3] {
         self.geometry(&bodies[self.body_a as usize], &bodies[self.body_b as usize])
             .linear_axes
+            .map(Vec3::from)
     }
 
     /// Distance between the two anchors at these bodies' state (m).
@@ -840,7 +850,7 @@ fn linear_drive(
     a: &mut SolverBody,
     b: &mut SolverBody,
     g: &Geometry,
-    u: Vec3,
+    u: Vec3A,
     c: f32,
     drive: &Drive,
     (map, row): (Option<SpringMap>, &mut DriveRow),
@@ -871,7 +881,7 @@ fn linear_drive(
 fn angular_drive(
     a: &mut SolverBody,
     b: &mut SolverBody,
-    axis: Vec3,
+    axis: Vec3A,
     c: f32,
     drive: &Drive,
     (map, row): (Option<SpringMap>, &mut DriveRow),
@@ -956,7 +966,7 @@ fn linear_row(
     a: &mut SolverBody,
     b: &mut SolverBody,
     g: &Geometry,
-    u: Vec3,
+    u: Vec3A,
     c: f32,
     soft: RowSoft,
     acc: &mut f32,
@@ -985,7 +995,7 @@ fn linear_row(
 fn angular_row(
     a: &mut SolverBody,
     b: &mut SolverBody,
-    axis: Vec3,
+    axis: Vec3A,
     c: f32,
     soft: RowSoft,
     acc: &mut f32,
@@ -1016,15 +1026,16 @@ fn point_block(
     a: &mut SolverBody,
     b: &mut SolverBody,
     g: &Geometry,
-    mass: Mat3,
+    mass: Mat3A,
     soft: Softness,
     acc: &mut Vec3,
 ) {
     let (ra, rb) = (g.ra, g.rb);
     let cdot = b.point_velocity(rb) - a.point_velocity(ra);
+    let acc_a = Vec3A::from(*acc);
     let impulse =
-        -(mass * (cdot + soft.bias_rate * g.d)) * soft.mass_scale - soft.impulse_scale * *acc;
-    *acc += impulse;
+        -(mass * (cdot + soft.bias_rate * g.d)) * soft.mass_scale - soft.impulse_scale * acc_a;
+    *acc = Vec3::from(acc_a + impulse);
     a.apply_impulse(-impulse, ra);
     b.apply_impulse(impulse, rb);
 }
@@ -1033,15 +1044,16 @@ fn point_block(
 fn rotation_block(
     a: &mut SolverBody,
     b: &mut SolverBody,
-    error: Vec3,
-    mass: Mat3,
+    error: Vec3A,
+    mass: Mat3A,
     soft: Softness,
     acc: &mut Vec3,
 ) {
     let cdot = b.angular_velocity - a.angular_velocity;
+    let acc_a = Vec3A::from(*acc);
     let impulse =
-        -(mass * (cdot + soft.bias_rate * error)) * soft.mass_scale - soft.impulse_scale * *acc;
-    *acc += impulse;
+        -(mass * (cdot + soft.bias_rate * error)) * soft.mass_scale - soft.impulse_scale * acc_a;
+    *acc = Vec3::from(acc_a + impulse);
     a.apply_angular_impulse(-impulse);
     b.apply_angular_impulse(impulse);
 }
