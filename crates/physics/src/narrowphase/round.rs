@@ -107,6 +107,19 @@ fn parameter_feature(t: f32) -> u32 {
 /// The core of a round shape in world axes relative to `origin`, with its radius; `None`
 /// for other shapes. Coordinates relative to a nearby origin keep round-off at the shapes'
 /// size rather than at their distance from the world origin.
+/// The radius of a sphere or capsule's bounding sphere about its pose's position (m).
+#[inline]
+fn round_reach(shape: &Shape) -> Option<f32> {
+    match *shape {
+        Shape::Sphere { radius } => Some(radius.max(0.0)),
+        Shape::Capsule {
+            half_height,
+            radius,
+        } => Some(half_height.max(0.0) + radius.max(0.0)),
+        _ => None,
+    }
+}
+
 fn round_core(shape: &Shape, pose: &Pose, origin: Vec3) -> Option<(Core, f32)> {
     let centre = pose.position - origin;
     match *shape {
@@ -191,6 +204,20 @@ pub(crate) fn round_shape(
     }
     match b {
         Shape::Sphere { .. } | Shape::Capsule { .. } => {
+            // Bounding spheres first: most round pairs the broadphase hands over are apart
+            // (limbs whose boxes overlap), and the exact test costs a segment-segment query.
+            if let (Some(reach_a), Some(reach_b)) = (round_reach(a), round_reach(b)) {
+                let reach = reach_a + reach_b + margin;
+                // Skip only when the exact separation is surely >= margin: the centre distance
+                // minus the reaches bounds it from below, and the slack covers the rounding of
+                // the exact routine (relative 1e-5 of the sizes involved).
+                let slack = 1e-5 * (reach.abs() + 1.0);
+                let d2 = (pose_b.position - pose_a.position).length_squared();
+                let far = reach + slack;
+                if far > 0.0 && d2 > far * far {
+                    return nothing(out);
+                }
+            }
             let origin = pose_a.position;
             let (Some((core_a, ra)), Some((core_b, rb))) =
                 (round_core(a, pose_a, origin), round_core(b, pose_b, origin))
