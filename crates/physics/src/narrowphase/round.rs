@@ -978,6 +978,34 @@ mod tests {
         (a - b).length() <= tol
     }
 
+    /// The bounding-sphere early-out is exact where it is tight: two capsules end to end along
+    /// one line are as far apart as their bounding spheres, so a gap 0.1 mm inside the margin
+    /// must still give a contact, and 0.1 mm beyond it none. Spheres likewise.
+    #[test]
+    fn bounding_sphere_skip_keeps_contacts_at_the_margin() {
+        let margin = 0.02;
+        let capsule = Shape::Capsule {
+            half_height: 0.2,
+            radius: 0.05,
+        };
+        let sphere = Shape::Sphere { radius: 0.1 };
+        for (a, b, reach) in [
+            (&capsule, &capsule, 0.5),
+            (&capsule, &sphere, 0.35),
+            (&sphere, &sphere, 0.2),
+        ] {
+            for (gap, hit) in [(margin - 1e-4, true), (margin + 1e-4, false)] {
+                let pa = along(Vec3::new(10.0, 1.0, -3.0), Vec3::X);
+                let pb = along(Vec3::new(10.0 + reach + gap, 1.0, -3.0), Vec3::X);
+                let m = shape_pair(a, &pa, b, &pb, margin);
+                assert_eq!(m.is_some(), hit, "gap {gap}: {m:?}");
+                if let Some(m) = m {
+                    assert!((m.points[0].separation - gap).abs() < 1e-5);
+                }
+            }
+        }
+    }
+
     /// The manifold's points sorted by id, for order-free comparisons.
     fn sorted(m: &ContactManifold) -> Vec<ContactPoint> {
         let mut p = m.points().to_vec();
