@@ -329,15 +329,14 @@ impl JointConstraint {
         write_pair(bodies, self.body_a as usize, self.body_b as usize, a, b);
     }
 
-    /// The cached geometry, re-evaluated when the bodies moved or it was never evaluated.
+    /// Re-evaluates the cached geometry when the bodies moved or it was never evaluated.
     #[inline(always)]
-    fn current_geometry(&mut self, a: &SolverBody, b: &SolverBody, refresh: bool) -> Geometry {
+    fn refresh_geometry(&mut self, a: &SolverBody, b: &SolverBody, refresh: bool) {
         if refresh || !self.geometry_valid {
             self.geometry = self.geometry(a, b);
             self.geometry_valid = true;
             self.drive_rows = [DriveRow::Unknown; 9];
         }
-        self.geometry
     }
 
     fn geometry(&self, a: &SolverBody, b: &SolverBody) -> Geometry {
@@ -393,17 +392,19 @@ impl JointConstraint {
     /// geometry was last evaluated.
     pub fn warm_start(&mut self, bodies: &mut [SolverBody], refresh: bool) {
         let (mut a, mut b) = self.load_pair(bodies);
-        let g = self.current_geometry(&a, &b, refresh);
+        self.refresh_geometry(&a, &b, refresh);
+        // Borrowed, not copied: the passes read the geometry while they write impulses.
+        let g = &self.geometry;
         if self.scaled {
             // Drives with the true masses, the hard rows as the joint's mass scales see them.
-            let (linear, angular) = self.warm_impulses(&g, Rows::Drives);
-            apply_pair(&mut a, &mut b, &g, linear, angular);
+            let (linear, angular) = self.warm_impulses(g, Rows::Drives);
+            apply_pair(&mut a, &mut b, g, linear, angular);
             self.scale_pair(&mut a, &mut b);
-            let (linear, angular) = self.warm_impulses(&g, Rows::Hard);
-            apply_pair(&mut a, &mut b, &g, linear, angular);
+            let (linear, angular) = self.warm_impulses(g, Rows::Hard);
+            apply_pair(&mut a, &mut b, g, linear, angular);
         } else {
-            let (linear, angular) = self.warm_impulses(&g, Rows::All);
-            apply_pair(&mut a, &mut b, &g, linear, angular);
+            let (linear, angular) = self.warm_impulses(g, Rows::All);
+            apply_pair(&mut a, &mut b, g, linear, angular);
         }
         self.store_pair(bodies, &a, &b);
     }
@@ -455,7 +456,9 @@ impl JointConstraint {
         refresh: bool,
     ) {
         let (mut a, mut b) = self.load_pair(bodies);
-        let g = self.current_geometry(&a, &b, refresh);
+        self.refresh_geometry(&a, &b, refresh);
+        // Borrowed, not copied: the passes read the geometry while they write impulses.
+        let g = &self.geometry;
         let hard = if use_bias {
             self.softness
         } else {
@@ -475,7 +478,7 @@ impl JointConstraint {
                     let c = g.d.dot(u) - drive.target_position;
                     let acc = &mut self.impulses.linear[k][2];
                     let row = (self.drive_maps[k], &mut self.drive_rows[k]);
-                    linear_drive(&mut a, &mut b, &g, u, c, &drive, row, pass, acc, params);
+                    linear_drive(&mut a, &mut b, g, u, c, &drive, row, pass, acc, params);
                 }
             }
             for k in 0..3 {
@@ -488,7 +491,7 @@ impl JointConstraint {
                 }
             }
             if let Some(od) = self.orientation_drive {
-                let axes = self.orientation_axes(&g);
+                let axes = self.orientation_axes(g);
                 let error = rotation_vector((od.target.conjugate() * g.relative).normalize());
                 for k in 0..3 {
                     let drive = Drive {
@@ -529,7 +532,7 @@ impl JointConstraint {
                 linear_row(
                     &mut a,
                     &mut b,
-                    &g,
+                    g,
                     u,
                     c - min,
                     RowSoft::Hard(hard),
@@ -540,7 +543,7 @@ impl JointConstraint {
                 linear_row(
                     &mut a,
                     &mut b,
-                    &g,
+                    g,
                     u,
                     c - max,
                     RowSoft::Hard(hard),
@@ -581,7 +584,7 @@ impl JointConstraint {
                 );
             }
         }
-        if let Some((axis, c)) = self.cone_axis(&g) {
+        if let Some((axis, c)) = self.cone_axis(g) {
             angular_row(
                 &mut a,
                 &mut b,
@@ -626,7 +629,7 @@ impl JointConstraint {
             point_block(
                 &mut a,
                 &mut b,
-                &g,
+                g,
                 self.point_mass,
                 hard,
                 &mut self.impulses.point,
@@ -640,7 +643,7 @@ impl JointConstraint {
                     linear_row(
                         &mut a,
                         &mut b,
-                        &g,
+                        g,
                         u,
                         c,
                         RowSoft::Hard(hard),
