@@ -303,6 +303,8 @@ pub(crate) struct Scratch {
     pub partners: Vec<u32>,
     pub inputs: Vec<ContactInput>,
     pub contacts_back: Vec<Contact>,
+    /// Validation's body list (entity bits by entity id, 0 where none).
+    pub valid_bodies: Vec<u64>,
     pub joint_impulses_back: Vec<(u64, JointImpulses)>,
     /// The solve's island groups and the temporaries of their permutations.
     pub groups: SolverGroups,
@@ -450,7 +452,7 @@ impl PhysicsContext {
             clock = now;
             t
         };
-        validate::validate_world(world, &self.settings, dt)?;
+        validate::validate_world_with(world, &self.settings, dt, &mut self.scratch.valid_bodies)?;
         let mut stats = StepStats::default();
         let settings = self.settings;
         let substeps = settings.substeps.max(1);
@@ -750,7 +752,7 @@ impl PhysicsContext {
     ///
     /// Returns an error, and changes nothing, when the world is invalid.
     pub fn detect_contacts(&mut self, world: &mut hecs::World) -> Result<(), PhysicsError> {
-        validate::validate_world(world, &self.settings, 1.0)?;
+        validate::validate_world_with(world, &self.settings, 1.0, &mut self.scratch.valid_bodies)?;
         self.gather(world, 0.0);
         self.find_candidate_pairs(world);
         self.matched_points = 0;
@@ -1497,6 +1499,7 @@ impl Scratch {
         total += c(&self.partners);
         total += c(&self.inputs);
         total += c(&self.contacts_back);
+        total += c(&self.valid_bodies);
         total += c(&self.joint_impulses_back);
         total += c(&self.joint_entities_tmp);
         total += c(&self.joint_thresholds_tmp);

@@ -94,6 +94,19 @@ pub fn validate_world(
     settings: &Settings,
     dt: f32,
 ) -> Result<(), PhysicsError> {
+    validate_world_with(world, settings, dt, &mut Vec::new())
+}
+
+/// [`validate_world`] with a scratch list the step keeps: `bodies[entity id]` is set to the
+/// bits of every entity that is a body, so each joint's two bodies are checked by an array
+/// lookup instead of two entity lookups in hecs (the lookups were 2 % of a pile step).
+pub(crate) fn validate_world_with(
+    world: &hecs::World,
+    settings: &Settings,
+    dt: f32,
+    bodies: &mut Vec<u64>,
+) -> Result<(), PhysicsError> {
+    bodies.clear();
     if !(dt.is_finite() && dt > 0.0) {
         return Err(PhysicsError::InvalidTimeStep(dt));
     }
@@ -120,6 +133,11 @@ pub fn validate_world(
         )>()
         .iter()
     {
+        let index = entity.id() as usize;
+        if bodies.len() <= index {
+            bodies.resize(index + 1, 0);
+        }
+        bodies[index] = entity.to_bits().get();
         if !sane_pose(pose) {
             return Err(PhysicsError::NonFinite {
                 what: "pose (or its rotation is not a unit quaternion)",
@@ -195,7 +213,8 @@ pub fn validate_world(
         }
     }
     for (entity, joint) in world.query::<(hecs::Entity, &Joint)>().iter() {
-        validate_joint(world, entity, joint)?;
+        let is_body = |e: hecs::Entity| bodies.get(e.id() as usize) == Some(&e.to_bits().get());
+        check_joint(entity, joint, is_body)?;
     }
     Ok(())
 }
@@ -238,8 +257,20 @@ pub fn validate_joint(
     entity: hecs::Entity,
     joint: &Joint,
 ) -> Result<(), PhysicsError> {
+    check_joint(entity, joint, |body| {
+        world.satisfies::<(&RigidBody, &Pose, &Velocity)>(body)
+    })
+}
+
+/// Validates one joint; `is_body` says whether an entity is a body (rigid body, pose and
+/// velocity).
+fn check_joint(
+    entity: hecs::Entity,
+    joint: &Joint,
+    is_body: impl Fn(hecs::Entity) -> bool,
+) -> Result<(), PhysicsError> {
     for body in [joint.body_a, joint.body_b] {
-        if !world.satisfies::<(&RigidBody, &Pose, &Velocity)>(body) {
+        if !is_body(body) {
             return Err(PhysicsError::MissingBody {
                 joint: entity,
                 body,
