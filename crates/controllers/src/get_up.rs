@@ -65,6 +65,12 @@ pub struct GetUpParams {
     pub trunk_radius: f32,
     /// Longest a get-up may take before it fails (s).
     pub max_time_s: f32,
+    /// It succeeds (and hands over to balance) once the COM is above this height (m), the
+    /// body on its feet alone, upright and still, the COM over the feet.
+    pub stand_com_height: f32,
+    /// Gain of the lean that keeps the COM over the feet in the squat and the rise: trunk
+    /// pitch per metre of the COM's distance ahead of the feet along the heading (rad/m).
+    pub lean_gain: f32,
 }
 
 impl Default for GetUpParams {
@@ -77,7 +83,9 @@ impl Default for GetUpParams {
             arm_hertz: 6.0,
             trunk_hertz: 1.5,
             trunk_radius: 0.3,
-            max_time_s: 8.0,
+            max_time_s: 12.0,
+            stand_com_height: 0.85,
+            lean_gain: 3.0,
         }
     }
 }
@@ -93,8 +101,10 @@ impl GetUpParams {
                 ("trunk_hertz", self.trunk_hertz),
                 ("trunk_radius", self.trunk_radius),
                 ("max_time_s", self.max_time_s),
+                ("stand_com_height", self.stand_com_height),
             ],
             &[
+                ("lean_gain", self.lean_gain),
                 ("rest_speed", self.rest_speed),
                 ("damping_ratio", self.damping_ratio),
             ],
@@ -130,9 +140,25 @@ pub enum Phase {
     /// The same limbs, the trunk raised level onto the forearms, which stand upright beside
     /// the chest (elbows bent 90 degrees, upper arms out).
     Hands,
-    /// Straight arms: hands and knees under the body, the trunk off the ground. The last
-    /// phase: it is held.
+    /// Straight arms: hands and knees under the body, the trunk off the ground.
     AllFours,
+    /// Hands and feet: the knees straighten off the ground on the tucked toes, the hips go
+    /// up and back (a bear stance).
+    Toes,
+    /// Kneel-sit: the hips go back onto the heels (knees fully flexed), the hands still down
+    /// and pushing: the COM comes back over the shins.
+    SitBack,
+    /// Kneel-sit with the trunk upright, the hands off the ground.
+    KneelUp,
+    /// Tall kneel: the hips rise over the knees (thighs leaning a little back), the trunk
+    /// upright, the COM kept just behind the knees.
+    TallKneel,
+    /// The COM swings back over the feet into a squat (hips and ankles near their limits,
+    /// arms reaching forward as a counterweight); the hands leave the ground.
+    Squat,
+    /// Legs straighten under the COM, the trunk comes upright: standing. The last phase:
+    /// it succeeds once the body stands still on its feet.
+    Rise,
 }
 
 /// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
@@ -150,7 +176,20 @@ struct KeyPose {
     ankle: [f32; 3],
 }
 
+/// What the trunk's lean keeps the COM over.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Over {
+    /// Nothing: the trunk's pitch is the phase's.
+    #[default]
+    Nothing,
+    /// The middle of the feet.
+    Feet,
+    /// The knees.
+    Knees,
+}
+
 /// What a phase holds and how long it ramps to it.
+#[derive(Default)]
 struct PhaseSpec {
     pose: KeyPose,
     /// The pose of the side that was higher at the phase's start, when it differs.
@@ -158,6 +197,14 @@ struct PhaseSpec {
     /// The trunk's pitch above the horizontal at the end of the ramp (degrees; 0 face
     /// down, head along the heading; 90 upright); `None`: the trunk is left to the joints.
     pitch_deg: Option<f32>,
+    /// Whether the trunk hold is reacted across the hips only (the hands are off the
+    /// ground: a torque across the shoulders would only swing the arms).
+    hips_only: bool,
+    /// Whether the trunk's pitch target leans forward when the COM is behind the feet
+    /// (and back when it is ahead): the body stands on its feet alone.
+    over: Over,
+    /// Where the lean puts the COM: this far ahead of the reference along the heading (m).
+    over_offset: f32,
     ramp_s: f32,
     timeout_s: f32,
 }
@@ -178,6 +225,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(80.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
+            ..Default::default()
         },
         // No trunk hold here: measured, it disturbed the roll (backward falls reaching all
         // fours 4 -> 5 of 10 without it, forward 8 -> 10).
@@ -198,6 +246,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: None,
             ramp_s: 0.7,
             timeout_s: 2.0,
+            ..Default::default()
         },
         Phase::Flatten => PhaseSpec {
             pose: KeyPose {
@@ -208,6 +257,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(0.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
+            ..Default::default()
         },
         // Knees apart (abducted 15 degrees) for a wider base: drawn together the body
         // toppled onto its side.
@@ -223,6 +273,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(-20.0),
             ramp_s: 0.7,
             timeout_s: 2.0,
+            ..Default::default()
         },
         Phase::Hands => PhaseSpec {
             pose: KeyPose {
@@ -236,24 +287,127 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(10.0),
             ramp_s: 0.5,
             timeout_s: 2.0,
+            ..Default::default()
         },
         // Shoulders flexed 80 (the arms point out of the chest at the ground), elbows
         // nearly straight, hips and knees at 90: a table on hands and knees.
         Phase::AllFours => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, -80.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -90.0, 15.0],
+                shoulder: [tune("AF_sh0", 0.0), tune("AF_sh1", -80.0), tune("AF_sh2", 20.0)],
+                elbow: [0.0, tune("AF_elbow", -5.0), 0.0],
+                hip: [0.0, tune("AF_hip", -90.0), 15.0],
                 knee: [0.0, 90.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
             upper_side: None,
-            pitch_deg: Some(0.0),
+            pitch_deg: Some(tune("AF_pitch", 0.0)).filter(|p| *p < 900.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
+            ..Default::default()
+        },
+        Phase::SitBack => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, tune("SitBack_shoulder1", -100.0), 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, tune("SitBack_hip1", -120.0), tune("SitBack_abd", 25.0)],
+                knee: [0.0, tune("SitBack_knee1", 135.0), 0.0],
+                ankle: [0.0, tune("SitBack_ankle1", 40.0), 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            pitch_deg: Some(tune("SitBack_pitch", 999.0)).filter(|p| *p < 900.0),
+            hips_only: tune("SitBack_hipsonly", 1.0) > 0.5,
+            ramp_s: tune("SitBack_ramp_s", 1.6),
+            timeout_s: tune("SitBack_timeout_s", 3.0),
+            ..Default::default()
+        },
+        Phase::KneelUp => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, tune("KneelUp_shoulder1", -60.0), tune("KneelUp_shoulder2", -40.0)],
+                elbow: [0.0, -10.0, 0.0],
+                hip: [0.0, tune("KneelUp_hip1", -45.0), tune("KneelUp_abd", 25.0)],
+                knee: [0.0, tune("KneelUp_knee1", 135.0), 0.0],
+                ankle: [0.0, tune("KneelUp_ankle1", 40.0), 0.0],
+                ..Default::default()
+            },
+            pitch_deg: Some(tune("KneelUp_pitch", 85.0)),
+            hips_only: tune("KneelUp_hipsonly", 1.0) > 0.5,
+            over: if tune("KneelUp_over", 0.0) > 0.5 { Over::Knees } else { Over::Nothing },
+            over_offset: tune("KneelUp_offset", -0.15),
+            ramp_s: tune("KneelUp_ramp_s", 1.2),
+            timeout_s: tune("KneelUp_timeout_s", 3.0),
+            ..Default::default()
+        },
+        Phase::TallKneel => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, tune("TallKneel_shoulder1", -60.0), tune("TallKneel_shoulder2", -40.0)],
+                elbow: [0.0, -10.0, 0.0],
+                hip: [0.0, tune("TallKneel_hip1", -10.0), tune("TallKneel_abd", 15.0)],
+                knee: [0.0, tune("TallKneel_knee1", 105.0), 0.0],
+                ankle: [0.0, tune("TallKneel_ankle1", 40.0), 0.0],
+                ..Default::default()
+            },
+            pitch_deg: Some(tune("TallKneel_pitch", 90.0)),
+            hips_only: true,
+            over: Over::Knees,
+            over_offset: tune("TallKneel_offset", -0.08),
+            ramp_s: tune("TallKneel_ramp_s", 1.2),
+            timeout_s: tune("TallKneel_timeout_s", 30.0),
+            ..Default::default()
+        },
+        Phase::Toes => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [tune("Toes_shoulder0", 0.0), tune("Toes_shoulder1", -80.0), tune("Toes_shoulder2", 0.0)],
+                elbow: [tune("Toes_elbow0", 0.0), tune("Toes_elbow1", -5.0), tune("Toes_elbow2", 0.0)],
+                hip: [tune("Toes_hip0", 0.0), tune("Toes_hip1", -100.0), tune("Toes_hip2", 15.0)],
+                knee: [tune("Toes_knee0", 0.0), tune("Toes_knee1", 45.0), tune("Toes_knee2", 0.0)],
+                ankle: [tune("Toes_ankle0", 0.0), tune("Toes_ankle1", -20.0), tune("Toes_ankle2", 0.0)],
+                neck: [tune("Toes_neck0", 0.0), tune("Toes_neck1", 20.0), tune("Toes_neck2", 0.0)],
+                ..Default::default()
+            },
+            pitch_deg: Some(tune("Toes_pitch", 5.0)),
+            ramp_s: tune("Toes_ramp_s", 0.8),
+            timeout_s: tune("Toes_timeout_s", 2.0),
+            ..Default::default()
+        },
+        Phase::Squat => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [tune("Squat_shoulder0", 0.0), tune("Squat_shoulder1", -90.0), tune("Squat_shoulder2", -20.0)],
+                elbow: [tune("Squat_elbow0", 0.0), tune("Squat_elbow1", -5.0), tune("Squat_elbow2", 0.0)],
+                hip: [tune("Squat_hip0", 0.0), tune("Squat_hip1", -115.0), tune("Squat_hip2", 15.0)],
+                knee: [tune("Squat_knee0", 0.0), tune("Squat_knee1", 95.0), tune("Squat_knee2", 0.0)],
+                ankle: [tune("Squat_ankle0", 0.0), tune("Squat_ankle1", -20.0), tune("Squat_ankle2", 0.0)],
+                ..Default::default()
+            },
+            pitch_deg: Some(tune("Squat_pitch", 40.0)),
+            hips_only: true,
+            over: Over::Feet,
+            ramp_s: tune("Squat_ramp_s", 0.8),
+            timeout_s: tune("Squat_timeout_s", 2.5),
+            ..Default::default()
+        },
+        Phase::Rise => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [tune("Rise_shoulder0", 0.0), tune("Rise_shoulder1", -60.0), tune("Rise_shoulder2", -40.0)],
+                elbow: [tune("Rise_elbow0", 0.0), tune("Rise_elbow1", -10.0), tune("Rise_elbow2", 0.0)],
+                hip: [tune("Rise_hip0", 0.0), tune("Rise_hip1", 0.0), tune("Rise_hip2", 5.0)],
+                knee: [tune("Rise_knee0", 0.0), tune("Rise_knee1", 5.0), tune("Rise_knee2", 0.0)],
+                ..Default::default()
+            },
+            pitch_deg: Some(tune("Rise_pitch", 90.0)),
+            hips_only: true,
+            over: Over::Feet,
+            ramp_s: tune("Rise_ramp_s", 1.2),
+            timeout_s: tune("Rise_timeout_s", 3.0),
+            ..Default::default()
         },
     }
+}
+
+/// DEV: a tuning override from the environment.
+fn tune(name: &str, v: f32) -> f32 {
+    std::env::var(format!("GU_{name}")).ok().and_then(|s| s.parse().ok()).unwrap_or(v)
 }
 
 fn next_phase(phase: Phase) -> Option<Phase> {
@@ -262,7 +416,14 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
-        Phase::AllFours => None,
+        Phase::AllFours if tune("ROUTE", 1.0) > 0.5 => Some(Phase::SitBack),
+        Phase::AllFours => Some(Phase::Toes),
+        Phase::SitBack => Some(Phase::KneelUp),
+        Phase::KneelUp => Some(Phase::TallKneel),
+        Phase::TallKneel => None,
+        Phase::Toes => Some(Phase::Squat),
+        Phase::Squat => Some(Phase::Rise),
+        Phase::Rise => None,
     }
 }
 
@@ -466,6 +627,9 @@ impl GetUpController {
         }
         self.phase = Some(phase);
         self.phase_start = s.time;
+        if std::env::var_os("GETUP_TRACE").is_some() {
+            eprintln!("TRACE {:.2} -> {phase:?}", s.time);
+        }
         let (forward, up) = Self::pelvis_axes(ctx)?;
         self.pitch_from = up.y.clamp(-1.0, 1.0).asin();
         // The body rolls towards its lower side. Its left is up x forward; a rotation by +a
@@ -499,6 +663,7 @@ impl GetUpController {
         ctx: &ControlContext,
         pitch: f32,
         roll: f32,
+        hips_only: bool,
     ) -> Result<(), ControllerError> {
         let c = ctx.character();
         let s = ctx.state();
@@ -513,14 +678,21 @@ impl GetUpController {
         let inertia = s.mass * self.params.trunk_radius * self.params.trunk_radius;
         let w = std::f32::consts::TAU * self.params.trunk_hertz;
         let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[pelvis].angular);
-        for role in [Role::Hip, Role::Shoulder] {
+        let roles: &[Role] = if hips_only {
+            &[Role::Hip]
+        } else {
+            &[Role::Hip, Role::Shoulder]
+        };
+        let share = 1.0 / roles.len() as f32;
+        for &role in roles {
             let set: Vec<usize> = (0..self.joints.len())
                 .filter(|&j| self.joints[j].role == role)
                 .collect();
             for &j in &set {
                 // Half on the pelvis (across the hips), half on the chest (across the
                 // shoulders, whose torque the clavicle passes on): +t on the body above.
-                self.add_torque(j, -torque * 0.5 / set.len() as f32);
+                // With the hands off the ground all of it goes across the hips.
+                self.add_torque(j, -torque * share / set.len() as f32);
             }
         }
         Ok(())
@@ -585,7 +757,64 @@ impl GetUpController {
                     .all(|n| c.part(n).is_none_or(|k| !s.non_foot_contacts.contains(&k)));
                 ramp && trunk_free && s.com_height > 0.3
             }
+            // The knees off the ground: only hands and feet touch it.
+            Phase::Toes => ramp && self.only_touching(ctx, &["hand", "forearm"]),
+            // The hands off the ground: on the feet alone.
+            Phase::Squat => {
+                ramp && s.non_foot_contacts.is_empty() && s.feet_on_ground.iter().all(|&f| f)
+            }
+            Phase::Rise | Phase::TallKneel => false,
+            Phase::SitBack => ramp,
+            Phase::KneelUp => ramp && self.only_touching(ctx, &["shin", "foot"]),
         }
+    }
+
+    /// Whether every part touching the ground other than the feet is named with one of
+    /// `prefixes`.
+    fn only_touching(&self, ctx: &ControlContext, prefixes: &[&str]) -> bool {
+        let c = ctx.character();
+        ctx.state().non_foot_contacts.iter().all(|&k| {
+            prefixes
+                .iter()
+                .any(|p| c.part_names[k].starts_with(p))
+        })
+    }
+
+    /// Distance of the COM ahead of the feet's centre (or the knees') along the heading
+    /// (m, world XZ).
+    fn com_ahead_of(&self, ctx: &ControlContext, over: Over) -> Result<f32, ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        let mut sum = Vec3::ZERO;
+        for n in ["foot_l", "foot_r"] {
+            sum += match over {
+                Over::Knees => {
+                    let shin = c.require_part(if n == "foot_l" { "shin_l" } else { "shin_r" })?;
+                    let j = c
+                        .joint_of_child(shin)
+                        .ok_or_else(|| ControllerError::MissingBody("shin".into()))?;
+                    anchor(ctx, j)?
+                }
+                _ => s.body_coms[c.require_part(n)?],
+            };
+        }
+        let d = s.com - sum * 0.5;
+        Ok(Vec2::new(d.x, d.z).dot(self.heading))
+    }
+
+    /// Standing still on the feet alone, upright, the COM high and inside the support
+    /// polygon: what balance needs before it bids.
+    fn standing(&self, ctx: &ControlContext) -> bool {
+        let s = ctx.state();
+        !s.feet_on_ground.is_empty()
+            && s.feet_on_ground.iter().all(|&f| f)
+            && s.non_foot_contacts.is_empty()
+            && s.com_height > self.params.stand_com_height
+            && s.trunk_tilt < 15f32.to_radians()
+            && s.com_to_support_edge > 0.02
+            && s.capture_point_to_support_edge > 0.02
+            && s.com_velocity.length() < 0.25
+            && s.com_acceleration_filtered.length() < 1.5
     }
 }
 
@@ -605,6 +834,8 @@ impl Controller for GetUpController {
     fn status(&self, ctx: &ControlContext) -> Status {
         if self.failed || ctx.state().time - self.start > self.params.max_time_s {
             Status::Failed
+        } else if self.phase == Some(Phase::Rise) && self.standing(ctx) {
+            Status::Succeeded
         } else {
             Status::Running
         }
@@ -719,7 +950,13 @@ impl Controller for GetUpController {
             } else {
                 self.roll_from * (1.0 - blend)
             };
-            self.hold_trunk(ctx, pitch, roll)?;
+            let pitch = if sp.over != Over::Nothing {
+                let ahead = self.com_ahead_of(ctx, sp.over)? - sp.over_offset;
+                pitch + (self.params.lean_gain * ahead).clamp(-0.6, 0.6)
+            } else {
+                pitch
+            };
+            self.hold_trunk(ctx, pitch, roll, sp.hips_only)?;
         }
         // Every explicit torque of a joint together stays within the joint's human cap
         // (its drive, capped alike, comes on top).

@@ -26,6 +26,10 @@ struct Trial {
     face_down: Option<f32>,
     /// The trunk lifted off the ground with hands and knees (or feet) under it.
     all_fours: Option<f32>,
+    /// Kneeling upright: the pelvis within 25 degrees of upright, the hands and the trunk
+    /// off the ground (only shins, knees and feet touching), the chest above 0.6 m, held for
+    /// half a second (the time is the start of that half second).
+    kneeling: Option<f32>,
     /// Both feet on the ground carrying it, nothing but the hands touching besides.
     on_feet: Option<f32>,
     /// Standing: balance active, COM above 90 % of standing height and over the polygon,
@@ -69,6 +73,7 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
         ..Default::default()
     };
     let mut upright_since: Option<f32> = None;
+    let mut kneeling_since: Option<f32> = None;
     let mut last_active = String::new();
     for _ in 0..(seconds * 60.0) as usize {
         sim.step().unwrap();
@@ -107,6 +112,21 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
             && s.body_coms[trunk[2]].y > 0.3
         {
             out.all_fours = Some(since);
+        }
+        let kneels = trunk_free
+            && s.trunk_tilt < 25f32.to_radians()
+            && s.body_coms[trunk[2]].y > 0.6
+            && s.non_foot_contacts.iter().all(|&k| {
+                let n = &c.part_names[k];
+                n.starts_with("shin") || n.starts_with("thigh") || n.starts_with("foot")
+            });
+        if kneels {
+            let from = *kneeling_since.get_or_insert(since);
+            if out.kneeling.is_none() && since - from >= 0.5 {
+                out.kneeling = Some(from);
+            }
+        } else {
+            kneeling_since = None;
         }
         let feet = !s.feet_on_ground.is_empty() && s.feet_on_ground.iter().all(|&f| f);
         let only_hands = s
@@ -282,4 +302,144 @@ fn bad_get_up_parameters_are_refused() {
     table.insert("trunk_hz".into(), 2.0.into());
     assert!(registry.create("get_up", &table).is_err());
     assert!(registry.create("get_up", &toml::Table::new()).is_ok());
+}
+
+/// Development probe (ignored): one fall, `PROBE_DIR` degrees and `PROBE_IMPULSE` N s, with
+/// a line every 0.25 s from the moment it lies still.
+#[test]
+#[ignore]
+fn probe_one_fall() {
+    let dir: f32 = std::env::var("PROBE_DIR").map_or(0.0, |s| s.parse().unwrap());
+    let imp: f32 = std::env::var("PROBE_IMPULSE").map_or(70.0, |s| s.parse().unwrap());
+    let secs: f32 = std::env::var("PROBE_SECS").map_or(12.0, |s| s.parse().unwrap());
+    let mut sim = common::pushed_humanoid(&CONTROLLERS, dir, imp);
+    {
+        let sup = sim.supervisor(0).unwrap();
+        let c = sup.character();
+        let s = sup.state();
+        for (k, n) in c.part_names.iter().enumerate() {
+            let (m, com) = s.mass_and_com(c, &[k]);
+            eprintln!("part {n:12} m {m:6.2} com {:.3} {:.3} {:.3}", com.x, com.y, com.z);
+        }
+    }
+    let t0 = sim.time;
+    let mut next = 0.0;
+    for _ in 0..(secs * 60.0) as usize {
+        sim.step().unwrap();
+        let t = sim.time - t0;
+        if t < next {
+            continue;
+        }
+        next += 0.25;
+        let sup = sim.supervisor(0).unwrap();
+        let s = sup.state();
+        let c = sup.character();
+        let names: Vec<&str> = s
+            .non_foot_contacts
+            .iter()
+            .map(|&k| c.part_names[k].as_str())
+            .collect();
+        let ang = |n: &str| {
+            let j = c.joint_of_child(c.part(n).unwrap()).unwrap();
+            s.joints[j].angles * 57.3
+        };
+        let idx = |e: hecs::Entity| c.bodies.iter().position(|&b| b == e);
+        let selfc: Vec<String> = sim
+            .physics
+            .contacts()
+            .iter()
+            .filter_map(|k| match (idx(k.entity_a), idx(k.entity_b)) {
+                (Some(a), Some(b)) => Some(format!("{}-{}", c.part_names[a], c.part_names[b])),
+                _ => None,
+            })
+            .collect();
+        let names = [names.join(","), selfc.join(",")];
+        let at = |n: &str| s.body_coms[c.part(n).unwrap()];
+        let feet = (at("foot_l") + at("foot_r")) * 0.5;
+        let hands = (at("hand_l") + at("hand_r")) * 0.5;
+        let h = glam::Vec2::new(hands.x - feet.x, hands.z - feet.z).normalize_or_zero();
+        let along = |p: glam::Vec3| glam::Vec2::new(p.x - feet.x, p.z - feet.z).dot(h);
+        eprintln!(
+            "t {t:5.2} chest {:.2} uarm {:.2} elbow {:.0} sh {:.0} {:.0} {:.0} chestj {:.0} neck {:.0} head {:.0} | {:8} comh {:.2} v {:.2} edge {:.2} tilt {:3.0} feet {:?} hip {:4.0} {:4.0} knee {:3.0} {:3.0} ank {:3.0} {:3.0} sp {:3.0} | along: com {:.2} hands {:.2} knees {:.2} {} | h pelvis {:.2} head {:.2} | {}",
+            at("chest").y,
+            at("upper_arm_l").y,
+            ang("forearm_l").y,
+            ang("upper_arm_l").x,
+            ang("upper_arm_l").y,
+            ang("upper_arm_l").z,
+            ang("chest").y,
+            ang("neck").y,
+            ang("head").y,
+            &sup.active_name()[..sup.active_name().len().min(8)],
+            s.com_height,
+            s.com_velocity.length(),
+            s.com_to_support_edge,
+            s.trunk_tilt.to_degrees(),
+            s.feet_on_ground,
+            ang("thigh_l").y,
+            ang("thigh_r").y,
+            ang("shin_l").y,
+            ang("shin_r").y,
+            ang("foot_l").y,
+            ang("foot_r").y,
+            ang("spine").y,
+            along(s.com),
+            along(hands),
+            {
+                let knee = |n: &str| {
+                    let j = c.joint_of_child(c.part(n).unwrap()).unwrap();
+                    let f = sim
+                        .world
+                        .get::<&marionette_physics::Joint>(c.joints[j])
+                        .unwrap()
+                        .local_frame_a
+                        .position;
+                    s.body_poses[c.joint_parts[j].0].transform_point(f)
+                };
+                along((knee("shin_l") + knee("shin_r")) * 0.5)
+            },
+            {
+                let knee = |n: &str| {
+                    let j = c.joint_of_child(c.part(n).unwrap()).unwrap();
+                    let f = sim
+                        .world
+                        .get::<&marionette_physics::Joint>(c.joints[j])
+                        .unwrap()
+                        .local_frame_a
+                        .position;
+                    s.body_poses[c.joint_parts[j].0].transform_point(f)
+                };
+                let (kl, kr) = (knee("shin_l"), knee("shin_r"));
+                let lat = glam::Vec2::new(kr.x - kl.x, kr.z - kl.z);
+                let sep = lat.length();
+                let lat = lat / sep;
+                let m = (kl + kr) * 0.5;
+                let d = glam::Vec2::new(s.com.x - m.x, s.com.z - m.z);
+                // lateral offset of the COM from the knees' midpoint / half separation
+                format!("lat {:.2} sep {:.2}", d.dot(lat), sep)
+            },
+            at("pelvis").y,
+            at("head").y,
+            names.join(" SELF ")
+        );
+    }
+}
+
+/// Development probe (ignored): the seeded falls of `PROBE_SEED` about `PROBE_CENTRE`.
+#[test]
+#[ignore]
+fn probe_seeds() {
+    let seed: u64 = std::env::var("PROBE_SEED").map_or(81, |s| s.parse().unwrap());
+    let centre: f32 = std::env::var("PROBE_CENTRE").map_or(0.0, |s| s.parse().unwrap());
+    let mut seeds = Seeds(seed);
+    for i in 0..10 {
+        let direction = centre + 30.0 * seeds.next_signed();
+        let impulse = 70.0 * (1.0 + 0.2 * seeds.next_signed());
+        eprintln!("TRIAL {i} {direction:.1} {impulse:.1}");
+        let t = trial(direction, impulse, 14.0);
+        eprintln!(
+            "RESULT {i} lying {:?} face_down {:?} all_fours {:?} kneeling {:?} on_feet {:?} standing {:?} max_com {:.2} {}",
+            t.lying_at, t.face_down, t.all_fours, t.kneeling, t.on_feet, t.standing, t.max_com, t.switches.join(">")
+        );
+    }
 }
