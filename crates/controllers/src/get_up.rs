@@ -1,12 +1,23 @@
 //! The get-up controller: from lying on the ground, face down (prone) or face up (supine),
-//! onto hands and knees. This module owns [`GetUpController`], its [`GetUpParams`], and the
-//! key poses of its phases.
+//! onto hands and knees and up to kneeling tall. This module owns [`GetUpController`], its
+//! [`GetUpParams`], and the key poses of its phases.
 //!
-//! **How far it gets**: to all fours (hands and knees under the body, the trunk off the
-//! ground), measured in `tests/get_up.rs`. It does not yet stand up and hand over to
-//! balance: every rise from all fours tried so far failed on this rig (see the README's
-//! notes on issue 8), so after all fours it holds the pose and fails at `max_time_s`, and
-//! the supervisor gives the body back to the ragdoll.
+//! **How far it gets**: to a tall kneel (up on the knees, the trunk upright, the hands off
+//! the ground), measured in `tests/get_up.rs`: of ten seeded forward falls 9 reach all fours
+//! and 4 kneel tall, of ten backward falls 4 and 2 (other seeds: 10 and 7 forward, 4 and 0
+//! backward), none within 4 s of lying still. It does not yet stand up and hand over to
+//! balance: after the tall kneel it holds the pose and fails at `max_time_s`, and the
+//! supervisor gives the body to whichever controller bids then (the protective fall bids on
+//! a kneeling body, its feet off the ground; the ragdoll otherwise). Why the rise stops
+//! there, measured on this rig: the upper arm's hull collides with the chest's, so with the
+//! arms pointing straight out of the chest the shoulders stalled at 45-55 degrees of flexion
+//! under load and the chest sagged onto the head (the all fours now abducts the arms 20
+//! degrees towards the head, which clears it); a squat is statically out of reach (hip 120,
+//! ankle dorsiflexion 20 degrees: computed by hand from the rig's masses, see the
+//! architecture notes); a bear stance on hands and feet folds into a pike with the
+//! head on the ground; and a world-frame pitch hold of the trunk on the knees is reacted
+//! across the hips, tipping the thighs forward and the COM over the knees. The next step is
+//! the half kneel from the tall kneel, which needs the COM carried over one shin.
 //!
 //! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
 //!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
@@ -19,7 +30,10 @@
 //!   mirrored, reached by ramping every joint's target from where it was at the phase's
 //!   start with a smoothstep over the phase's ramp): prone: `Flatten` (limbs laid out, the
 //!   trunk turned face down) -> `Knees` (knees drawn under the hips: the pelvis lifts) ->
-//!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms). Supine:
+//!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms, settled
+//!   on both hands) -> `SitBack` (hips and knees fully flexed, the hands pushing: the COM
+//!   comes back to the knees) -> `KneelUp` (the trunk upright, sitting on the shins) ->
+//!   `TallKneel` (up on the knees, held). Supine:
 //!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
 //!   side's knee and hand go down in front and pull it over) -> `Knees` ... A body that
 //!   turns face up in a prone phase starts again from `SitUp`.
@@ -32,8 +46,10 @@
 //!   clavicle's own inertia, gave way under the arm's push); the trunk's orientation (pitch
 //!   towards the phase's target along the heading, no roll) by a world-frame PD on the
 //!   whole body's inertia `m r^2`, applied to the pelvis across the hips and to the chest
-//!   across the shoulders, so the limbs braced on the ground carry it. Internal torques
-//!   only: no force from outside the character.
+//!   across the shoulders, so the limbs braced on the ground carry it (across the hips
+//!   alone once the hands are off the ground; sitting back and kneeling tall it corrects
+//!   only the roll, side to side). Internal torques only: no force from outside the
+//!   character.
 //! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`.
 
 use glam::{Quat, Vec2, Vec3};
@@ -65,12 +81,6 @@ pub struct GetUpParams {
     pub trunk_radius: f32,
     /// Longest a get-up may take before it fails (s).
     pub max_time_s: f32,
-    /// It succeeds (and hands over to balance) once the COM is above this height (m), the
-    /// body on its feet alone, upright and still, the COM over the feet.
-    pub stand_com_height: f32,
-    /// Gain of the lean that keeps the COM over the feet in the squat and the rise: trunk
-    /// pitch per metre of the COM's distance ahead of the feet along the heading (rad/m).
-    pub lean_gain: f32,
 }
 
 impl Default for GetUpParams {
@@ -84,8 +94,6 @@ impl Default for GetUpParams {
             trunk_hertz: 1.5,
             trunk_radius: 0.3,
             max_time_s: 12.0,
-            stand_com_height: 0.85,
-            lean_gain: 3.0,
         }
     }
 }
@@ -101,10 +109,8 @@ impl GetUpParams {
                 ("trunk_hertz", self.trunk_hertz),
                 ("trunk_radius", self.trunk_radius),
                 ("max_time_s", self.max_time_s),
-                ("stand_com_height", self.stand_com_height),
             ],
             &[
-                ("lean_gain", self.lean_gain),
                 ("rest_speed", self.rest_speed),
                 ("damping_ratio", self.damping_ratio),
             ],
@@ -142,23 +148,17 @@ pub enum Phase {
     Hands,
     /// Straight arms: hands and knees under the body, the trunk off the ground.
     AllFours,
-    /// Hands and feet: the knees straighten off the ground on the tucked toes, the hips go
-    /// up and back (a bear stance).
-    Toes,
-    /// Kneel-sit: the hips go back onto the heels (knees fully flexed), the hands still down
-    /// and pushing: the COM comes back over the shins.
+    /// Sitting back: hips and knees fully flexed, the hips go back towards the heels while
+    /// the hands still push against the ground: the COM comes back from the hands to just
+    /// behind the knees.
     SitBack,
-    /// Kneel-sit with the trunk upright, the hands off the ground.
+    /// Kneel-sit with the trunk upright over the thighs, the hands off the ground: the body
+    /// rests on its shins, the COM over them.
     KneelUp,
-    /// Tall kneel: the hips rise over the knees (thighs leaning a little back), the trunk
-    /// upright, the COM kept just behind the knees.
+    /// Tall kneel: the hips rise (knees at 125 degrees, the thighs 35 degrees back from
+    /// upright), the trunk upright, the COM about 0.1 m behind the knees. The last phase:
+    /// it is held.
     TallKneel,
-    /// The COM swings back over the feet into a squat (hips and ankles near their limits,
-    /// arms reaching forward as a counterweight); the hands leave the ground.
-    Squat,
-    /// Legs straighten under the COM, the trunk comes upright: standing. The last phase:
-    /// it succeeds once the body stands still on its feet.
-    Rise,
 }
 
 /// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
@@ -176,18 +176,6 @@ struct KeyPose {
     ankle: [f32; 3],
 }
 
-/// What the trunk's lean keeps the COM over.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-enum Over {
-    /// Nothing: the trunk's pitch is the phase's.
-    #[default]
-    Nothing,
-    /// The middle of the feet.
-    Feet,
-    /// The knees.
-    Knees,
-}
-
 /// What a phase holds and how long it ramps to it.
 #[derive(Default)]
 struct PhaseSpec {
@@ -200,11 +188,9 @@ struct PhaseSpec {
     /// Whether the trunk hold is reacted across the hips only (the hands are off the
     /// ground: a torque across the shoulders would only swing the arms).
     hips_only: bool,
-    /// Whether the trunk's pitch target leans forward when the COM is behind the feet
-    /// (and back when it is ahead): the body stands on its feet alone.
-    over: Over,
-    /// Where the lean puts the COM: this far ahead of the reference along the heading (m).
-    over_offset: f32,
+    /// Without a pitch: whether the trunk is still held level side to side (its roll about
+    /// the heading, towards face down).
+    level: bool,
     ramp_s: f32,
     timeout_s: f32,
 }
@@ -289,125 +275,86 @@ fn spec(phase: Phase) -> PhaseSpec {
             timeout_s: 2.0,
             ..Default::default()
         },
-        // Shoulders flexed 80 (the arms point out of the chest at the ground), elbows
-        // nearly straight, hips and knees at 90: a table on hands and knees.
+        // Shoulders flexed 80 and abducted 20 (the arms point out of the chest at the ground,
+        // a little towards the head), elbows nearly straight, hips and knees at 90: a table
+        // on hands and knees. Without the abduction the upper arm ran into the chest's hull
+        // (the pair collides) and stopped at 45-55 degrees of flexion under the load: the
+        // arms slanted back, the chest sagged to 0.3 m and the head touched the ground;
+        // with it the shoulders reach 75 and the chest stands at about 0.5 m.
         Phase::AllFours => PhaseSpec {
             pose: KeyPose {
-                shoulder: [tune("AF_sh0", 0.0), tune("AF_sh1", -80.0), tune("AF_sh2", 20.0)],
-                elbow: [0.0, tune("AF_elbow", -5.0), 0.0],
-                hip: [0.0, tune("AF_hip", -90.0), 15.0],
+                shoulder: [0.0, -80.0, 20.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
                 knee: [0.0, 90.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
-            upper_side: None,
-            pitch_deg: Some(tune("AF_pitch", 0.0)).filter(|p| *p < 900.0),
+            pitch_deg: Some(0.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
             ..Default::default()
         },
+        // Hips and knees fully flexed (the hips go back over the heels), the arms pushing
+        // forward against the ground (shoulders towards 100): the COM comes back from the
+        // hands to just behind the knees. No pitch hold: the trunk's hold, reacted across
+        // the hips, opposed the hip flexion and the hips stayed at 90. Only the roll is
+        // held (knees drawn together, the body tipped over sideways). Knees apart 25.
         Phase::SitBack => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, tune("SitBack_shoulder1", -100.0), 0.0],
+                shoulder: [0.0, -100.0, 0.0],
                 elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, tune("SitBack_hip1", -120.0), tune("SitBack_abd", 25.0)],
-                knee: [0.0, tune("SitBack_knee1", 135.0), 0.0],
-                ankle: [0.0, tune("SitBack_ankle1", 40.0), 0.0],
+                hip: [0.0, -120.0, 25.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, 40.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
-            pitch_deg: Some(tune("SitBack_pitch", 999.0)).filter(|p| *p < 900.0),
-            hips_only: tune("SitBack_hipsonly", 1.0) > 0.5,
-            ramp_s: tune("SitBack_ramp_s", 1.6),
-            timeout_s: tune("SitBack_timeout_s", 3.0),
+            level: true,
+            hips_only: true,
+            ramp_s: 1.6,
+            timeout_s: 3.0,
             ..Default::default()
         },
+        // The trunk upright over the thighs (hips 45: the knees at their 135-degree limit
+        // hold the thighs 45 degrees above the shins), the arms down in front.
         Phase::KneelUp => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, tune("KneelUp_shoulder1", -60.0), tune("KneelUp_shoulder2", -40.0)],
+                shoulder: [0.0, -60.0, -40.0],
                 elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, tune("KneelUp_hip1", -45.0), tune("KneelUp_abd", 25.0)],
-                knee: [0.0, tune("KneelUp_knee1", 135.0), 0.0],
-                ankle: [0.0, tune("KneelUp_ankle1", 40.0), 0.0],
+                hip: [0.0, -45.0, 25.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, 40.0, 0.0],
                 ..Default::default()
             },
-            pitch_deg: Some(tune("KneelUp_pitch", 85.0)),
-            hips_only: tune("KneelUp_hipsonly", 1.0) > 0.5,
-            over: if tune("KneelUp_over", 0.0) > 0.5 { Over::Knees } else { Over::Nothing },
-            over_offset: tune("KneelUp_offset", -0.15),
-            ramp_s: tune("KneelUp_ramp_s", 1.2),
-            timeout_s: tune("KneelUp_timeout_s", 3.0),
+            pitch_deg: Some(85.0),
+            hips_only: true,
+            ramp_s: 1.2,
+            timeout_s: 3.0,
             ..Default::default()
         },
+        // Knees at 125 (the thighs 35 degrees back from upright: the hips stay about 0.15 m
+        // behind the knees, the COM about as far) and hips at 30, so the trunk is upright.
+        // Joints and the roll hold only: a world-frame pitch hold, reacted across the hips,
+        // tipped the thighs forward and the COM over the knees (the body fell onto its
+        // hands), and so did a lean that fed the COM's distance from the knees back into the
+        // pitch. The last phase: held until `max_time_s`.
         Phase::TallKneel => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, tune("TallKneel_shoulder1", -60.0), tune("TallKneel_shoulder2", -40.0)],
+                shoulder: [0.0, -60.0, -40.0],
                 elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, tune("TallKneel_hip1", -10.0), tune("TallKneel_abd", 15.0)],
-                knee: [0.0, tune("TallKneel_knee1", 105.0), 0.0],
-                ankle: [0.0, tune("TallKneel_ankle1", 40.0), 0.0],
+                hip: [0.0, -30.0, 15.0],
+                knee: [0.0, 125.0, 0.0],
+                ankle: [0.0, 40.0, 0.0],
                 ..Default::default()
             },
-            pitch_deg: Some(tune("TallKneel_pitch", 90.0)),
+            level: true,
             hips_only: true,
-            over: Over::Knees,
-            over_offset: tune("TallKneel_offset", -0.08),
-            ramp_s: tune("TallKneel_ramp_s", 1.2),
-            timeout_s: tune("TallKneel_timeout_s", 30.0),
-            ..Default::default()
-        },
-        Phase::Toes => PhaseSpec {
-            pose: KeyPose {
-                shoulder: [tune("Toes_shoulder0", 0.0), tune("Toes_shoulder1", -80.0), tune("Toes_shoulder2", 0.0)],
-                elbow: [tune("Toes_elbow0", 0.0), tune("Toes_elbow1", -5.0), tune("Toes_elbow2", 0.0)],
-                hip: [tune("Toes_hip0", 0.0), tune("Toes_hip1", -100.0), tune("Toes_hip2", 15.0)],
-                knee: [tune("Toes_knee0", 0.0), tune("Toes_knee1", 45.0), tune("Toes_knee2", 0.0)],
-                ankle: [tune("Toes_ankle0", 0.0), tune("Toes_ankle1", -20.0), tune("Toes_ankle2", 0.0)],
-                neck: [tune("Toes_neck0", 0.0), tune("Toes_neck1", 20.0), tune("Toes_neck2", 0.0)],
-                ..Default::default()
-            },
-            pitch_deg: Some(tune("Toes_pitch", 5.0)),
-            ramp_s: tune("Toes_ramp_s", 0.8),
-            timeout_s: tune("Toes_timeout_s", 2.0),
-            ..Default::default()
-        },
-        Phase::Squat => PhaseSpec {
-            pose: KeyPose {
-                shoulder: [tune("Squat_shoulder0", 0.0), tune("Squat_shoulder1", -90.0), tune("Squat_shoulder2", -20.0)],
-                elbow: [tune("Squat_elbow0", 0.0), tune("Squat_elbow1", -5.0), tune("Squat_elbow2", 0.0)],
-                hip: [tune("Squat_hip0", 0.0), tune("Squat_hip1", -115.0), tune("Squat_hip2", 15.0)],
-                knee: [tune("Squat_knee0", 0.0), tune("Squat_knee1", 95.0), tune("Squat_knee2", 0.0)],
-                ankle: [tune("Squat_ankle0", 0.0), tune("Squat_ankle1", -20.0), tune("Squat_ankle2", 0.0)],
-                ..Default::default()
-            },
-            pitch_deg: Some(tune("Squat_pitch", 40.0)),
-            hips_only: true,
-            over: Over::Feet,
-            ramp_s: tune("Squat_ramp_s", 0.8),
-            timeout_s: tune("Squat_timeout_s", 2.5),
-            ..Default::default()
-        },
-        Phase::Rise => PhaseSpec {
-            pose: KeyPose {
-                shoulder: [tune("Rise_shoulder0", 0.0), tune("Rise_shoulder1", -60.0), tune("Rise_shoulder2", -40.0)],
-                elbow: [tune("Rise_elbow0", 0.0), tune("Rise_elbow1", -10.0), tune("Rise_elbow2", 0.0)],
-                hip: [tune("Rise_hip0", 0.0), tune("Rise_hip1", 0.0), tune("Rise_hip2", 5.0)],
-                knee: [tune("Rise_knee0", 0.0), tune("Rise_knee1", 5.0), tune("Rise_knee2", 0.0)],
-                ..Default::default()
-            },
-            pitch_deg: Some(tune("Rise_pitch", 90.0)),
-            hips_only: true,
-            over: Over::Feet,
-            ramp_s: tune("Rise_ramp_s", 1.2),
-            timeout_s: tune("Rise_timeout_s", 3.0),
+            ramp_s: 1.2,
+            timeout_s: f32::INFINITY,
             ..Default::default()
         },
     }
-}
-
-/// DEV: a tuning override from the environment.
-fn tune(name: &str, v: f32) -> f32 {
-    std::env::var(format!("GU_{name}")).ok().and_then(|s| s.parse().ok()).unwrap_or(v)
 }
 
 fn next_phase(phase: Phase) -> Option<Phase> {
@@ -416,14 +363,10 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
-        Phase::AllFours if tune("ROUTE", 1.0) > 0.5 => Some(Phase::SitBack),
-        Phase::AllFours => Some(Phase::Toes),
+        Phase::AllFours => Some(Phase::SitBack),
         Phase::SitBack => Some(Phase::KneelUp),
         Phase::KneelUp => Some(Phase::TallKneel),
         Phase::TallKneel => None,
-        Phase::Toes => Some(Phase::Squat),
-        Phase::Squat => Some(Phase::Rise),
-        Phase::Rise => None,
     }
 }
 
@@ -627,9 +570,6 @@ impl GetUpController {
         }
         self.phase = Some(phase);
         self.phase_start = s.time;
-        if std::env::var_os("GETUP_TRACE").is_some() {
-            eprintln!("TRACE {:.2} -> {phase:?}", s.time);
-        }
         let (forward, up) = Self::pelvis_axes(ctx)?;
         self.pitch_from = up.y.clamp(-1.0, 1.0).asin();
         // The body rolls towards its lower side. Its left is up x forward; a rotation by +a
@@ -664,6 +604,7 @@ impl GetUpController {
         pitch: f32,
         roll: f32,
         hips_only: bool,
+        roll_only: bool,
     ) -> Result<(), ControllerError> {
         let c = ctx.character();
         let s = ctx.state();
@@ -678,6 +619,9 @@ impl GetUpController {
         let inertia = s.mass * self.params.trunk_radius * self.params.trunk_radius;
         let w = std::f32::consts::TAU * self.params.trunk_hertz;
         let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[pelvis].angular);
+        // Only the part about the heading (the roll, side to side), when the pitch is left to
+        // the joints.
+        let torque = if roll_only { h * torque.dot(h) } else { torque };
         let roles: &[Role] = if hips_only {
             &[Role::Hip]
         } else {
@@ -755,17 +699,22 @@ impl GetUpController {
                 let trunk_free = ["pelvis", "spine", "chest", "head"]
                     .iter()
                     .all(|n| c.part(n).is_none_or(|k| !s.non_foot_contacts.contains(&k)));
-                ramp && trunk_free && s.com_height > 0.3
+                // Settled on both hands before it sits back: a sit-back from one hand tipped
+                // the body over sideways.
+                let touching = |names: [&str; 2]| {
+                    names
+                        .iter()
+                        .any(|n| c.part(n).is_some_and(|k| s.non_foot_contacts.contains(&k)))
+                };
+                let settled = touching(["hand_l", "forearm_l"])
+                    && touching(["hand_r", "forearm_r"])
+                    && s.com_velocity.length() < 0.25;
+                ramp && trunk_free && s.com_height > 0.3 && settled
             }
-            // The knees off the ground: only hands and feet touch it.
-            Phase::Toes => ramp && self.only_touching(ctx, &["hand", "forearm"]),
-            // The hands off the ground: on the feet alone.
-            Phase::Squat => {
-                ramp && s.non_foot_contacts.is_empty() && s.feet_on_ground.iter().all(|&f| f)
-            }
-            Phase::Rise | Phase::TallKneel => false,
             Phase::SitBack => ramp,
+            // The hands off the ground: on the shins alone.
             Phase::KneelUp => ramp && self.only_touching(ctx, &["shin", "foot"]),
+            Phase::TallKneel => false,
         }
     }
 
@@ -773,48 +722,10 @@ impl GetUpController {
     /// `prefixes`.
     fn only_touching(&self, ctx: &ControlContext, prefixes: &[&str]) -> bool {
         let c = ctx.character();
-        ctx.state().non_foot_contacts.iter().all(|&k| {
-            prefixes
-                .iter()
-                .any(|p| c.part_names[k].starts_with(p))
-        })
-    }
-
-    /// Distance of the COM ahead of the feet's centre (or the knees') along the heading
-    /// (m, world XZ).
-    fn com_ahead_of(&self, ctx: &ControlContext, over: Over) -> Result<f32, ControllerError> {
-        let c = ctx.character();
-        let s = ctx.state();
-        let mut sum = Vec3::ZERO;
-        for n in ["foot_l", "foot_r"] {
-            sum += match over {
-                Over::Knees => {
-                    let shin = c.require_part(if n == "foot_l" { "shin_l" } else { "shin_r" })?;
-                    let j = c
-                        .joint_of_child(shin)
-                        .ok_or_else(|| ControllerError::MissingBody("shin".into()))?;
-                    anchor(ctx, j)?
-                }
-                _ => s.body_coms[c.require_part(n)?],
-            };
-        }
-        let d = s.com - sum * 0.5;
-        Ok(Vec2::new(d.x, d.z).dot(self.heading))
-    }
-
-    /// Standing still on the feet alone, upright, the COM high and inside the support
-    /// polygon: what balance needs before it bids.
-    fn standing(&self, ctx: &ControlContext) -> bool {
-        let s = ctx.state();
-        !s.feet_on_ground.is_empty()
-            && s.feet_on_ground.iter().all(|&f| f)
-            && s.non_foot_contacts.is_empty()
-            && s.com_height > self.params.stand_com_height
-            && s.trunk_tilt < 15f32.to_radians()
-            && s.com_to_support_edge > 0.02
-            && s.capture_point_to_support_edge > 0.02
-            && s.com_velocity.length() < 0.25
-            && s.com_acceleration_filtered.length() < 1.5
+        ctx.state()
+            .non_foot_contacts
+            .iter()
+            .all(|&k| prefixes.iter().any(|p| c.part_names[k].starts_with(p)))
     }
 }
 
@@ -834,8 +745,6 @@ impl Controller for GetUpController {
     fn status(&self, ctx: &ControlContext) -> Status {
         if self.failed || ctx.state().time - self.start > self.params.max_time_s {
             Status::Failed
-        } else if self.phase == Some(Phase::Rise) && self.standing(ctx) {
-            Status::Succeeded
         } else {
             Status::Running
         }
@@ -950,13 +859,12 @@ impl Controller for GetUpController {
             } else {
                 self.roll_from * (1.0 - blend)
             };
-            let pitch = if sp.over != Over::Nothing {
-                let ahead = self.com_ahead_of(ctx, sp.over)? - sp.over_offset;
-                pitch + (self.params.lean_gain * ahead).clamp(-0.6, 0.6)
-            } else {
-                pitch
-            };
-            self.hold_trunk(ctx, pitch, roll, sp.hips_only)?;
+            self.hold_trunk(ctx, pitch, roll, sp.hips_only, false)?;
+        } else if sp.level {
+            // Held at the pitch it has: only the roll is corrected.
+            let up = Self::pelvis_axes(ctx)?.1;
+            let pitch = up.y.clamp(-1.0, 1.0).asin();
+            self.hold_trunk(ctx, pitch, 0.0, sp.hips_only, true)?;
         }
         // Every explicit torque of a joint together stays within the joint's human cap
         // (its drive, capped alike, comes on top).

@@ -2,7 +2,8 @@
 //! (supine), each pushed at the pelvis in a direction within +-30 degrees and with an impulse
 //! within +-20 %, with the supervisor running ragdoll, balance, protective_fall and get_up and
 //! no hand-holding. Per trial it measures, from the moment the body lies still, how far the
-//! get-up comes: all fours (hands and knees, trunk off the ground), on the feet, standing
+//! get-up comes: all fours (hands and knees, trunk off the ground), kneeling upright (on the
+//! shins, hands off the ground), kneeling tall (up on the knees), on the feet, standing
 //! (balance active, the COM above 90 % of its standing height and over the support polygon
 //! for a second).
 
@@ -30,6 +31,9 @@ struct Trial {
     /// off the ground (only shins, knees and feet touching), the chest above 0.6 m, held for
     /// half a second (the time is the start of that half second).
     kneeling: Option<f32>,
+    /// Kneeling tall: kneeling as above with the head above 1.1 m (sitting on the heels it
+    /// is at 0.95-1.05 m, up on the knees at 1.13-1.17 m), held for half a second.
+    tall_kneel: Option<f32>,
     /// Both feet on the ground carrying it, nothing but the hands touching besides.
     on_feet: Option<f32>,
     /// Standing: balance active, COM above 90 % of standing height and over the polygon,
@@ -74,6 +78,7 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
     };
     let mut upright_since: Option<f32> = None;
     let mut kneeling_since: Option<f32> = None;
+    let mut tall_since: Option<f32> = None;
     let mut last_active = String::new();
     for _ in 0..(seconds * 60.0) as usize {
         sim.step().unwrap();
@@ -128,6 +133,14 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
         } else {
             kneeling_since = None;
         }
+        if kneels && s.body_coms[trunk[3]].y > 1.1 {
+            let from = *tall_since.get_or_insert(since);
+            if out.tall_kneel.is_none() && since - from >= 0.5 {
+                out.tall_kneel = Some(from);
+            }
+        } else {
+            tall_since = None;
+        }
         let feet = !s.feet_on_ground.is_empty() && s.feet_on_ground.iter().all(|&f| f);
         let only_hands = s
             .non_foot_contacts
@@ -173,17 +186,19 @@ fn falls(seed: u64, centre_deg: f32) -> Vec<Trial> {
 fn show(label: &str, trials: &[Trial]) {
     let f = |t: Option<f32>| t.map_or("-".to_owned(), |t| format!("{t:.2}"));
     eprintln!(
-        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | on feet | standing | max COM | controllers from lying still"
+        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | kneeling | tall kneel | on feet | standing | max COM | controllers from lying still"
     );
     for t in trials {
         eprintln!(
-            "  {:7.1} | {:5.1} | {} | {:?} | {} | {} | {} | {} | {:.2} | {}",
+            "  {:7.1} | {:5.1} | {} | {:?} | {} | {} | {} | {} | {} | {} | {:.2} | {}",
             t.direction_deg,
             t.impulse_ns,
             f(t.lying_at),
             t.prone,
             f(t.face_down),
             f(t.all_fours),
+            f(t.kneeling),
+            f(t.tall_kneel),
             f(t.on_feet),
             f(t.standing),
             t.max_com,
@@ -199,31 +214,27 @@ fn count(trials: &[Trial], f: impl Fn(&Trial) -> Option<f32>, within: f32) -> us
         .count()
 }
 
-/// Ten forward and ten backward seeded falls. The figures are printed (run with
-/// `--nocapture`). The goal (standing, balance taking over, in 9 of 10 within 4 s)
-/// is not reached: the controller gets as far as all fours, and the assertions are what it
-/// measurably reaches with this seed (8 of 10 forward falls reach all fours; of the
-/// backward falls 6 turn face down and 4 reach all fours), a trial or two below the
-/// measured counts, since the counts move by a trial or two with small changes anywhere in
-/// the simulation (the falls are chaotic).
-#[test]
-fn get_up_after_seeded_falls() {
-    let prone = falls(81, 0.0);
-    let supine = falls(82, 180.0);
-    show("forward falls", &prone);
-    show("backward falls", &supine);
-    for (label, trials) in [("forward", &prone), ("backward", &supine)] {
+/// Prints the figures of `prone` and `supine` (run with `--nocapture`) and checks what every
+/// trial must do whatever it reaches: lie still, be taken by get_up and handed on clean.
+fn report(prone: &[Trial], supine: &[Trial]) {
+    show("forward falls", prone);
+    show("backward falls", supine);
+    for (label, trials) in [("forward", prone), ("backward", supine)] {
         eprintln!(
-            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), on feet within 4 s {}, standing within 4 s {}",
+            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), kneeling {} (within 4 s {}), tall kneel {} (within 4 s {}), on feet within 4 s {}, standing within 4 s {}",
             trials.iter().filter(|t| t.lying_at.is_some()).count(),
             count(trials, |t| t.face_down, f32::INFINITY),
             count(trials, |t| t.all_fours, f32::INFINITY),
             count(trials, |t| t.all_fours, 4.0),
+            count(trials, |t| t.kneeling, f32::INFINITY),
+            count(trials, |t| t.kneeling, 4.0),
+            count(trials, |t| t.tall_kneel, f32::INFINITY),
+            count(trials, |t| t.tall_kneel, 4.0),
             count(trials, |t| t.on_feet, 4.0),
             count(trials, |t| t.standing, 4.0),
         );
     }
-    for t in prone.iter().chain(&supine) {
+    for t in prone.iter().chain(supine) {
         // Every fall ends lying still and get_up takes the body, and hands it on clean.
         assert!(t.lying_at.is_some(), "{t:?}");
         assert!(t.switches.iter().any(|n| n == "get_up"), "{t:?}");
@@ -232,8 +243,43 @@ fn get_up_after_seeded_falls() {
     // The forward falls lie face down (by the pelvis), the backward ones face up.
     assert!(prone.iter().filter(|t| t.prone == Some(true)).count() >= 9);
     assert!(supine.iter().all(|t| t.prone == Some(false)));
-    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 7);
+}
+
+/// Ten forward and ten backward seeded falls (seeds 81 and 82, the ones the phases were
+/// tuned on). The goal (standing, balance taking over, in 9 of 10 within 4 s) is not
+/// reached: the controller gets as far as kneeling tall and holds it until `max_time_s`.
+/// Measured at this commit: forward falls 9 of 10 reach all fours, 5 kneel upright and 4
+/// kneel tall; backward falls 7 turn face down, 4 reach all fours, 3 kneel upright and 2
+/// kneel tall; none of them within 4 s of lying still (kneeling comes 5.7-7 s after). The
+/// assertions are a trial below the measured counts, since the counts move by a trial or
+/// two with any change anywhere in the simulation (the falls are chaotic: rounding one
+/// vector's length differently moved the backward all fours from 4 to 2).
+#[test]
+fn get_up_after_seeded_falls() {
+    let prone = falls(81, 0.0);
+    let supine = falls(82, 180.0);
+    report(&prone, &supine);
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 8);
+    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 4);
+    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 3);
     assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 5);
+    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 3);
+    assert!(count(&supine, |t| t.kneeling, f32::INFINITY) >= 2);
+    assert!(count(&supine, |t| t.tall_kneel, f32::INFINITY) >= 1);
+}
+
+/// The same on seeds 101 and 102, never tuned on: what the sequence does on falls it was not
+/// fitted to. Measured at this commit: forward 10 of 10 reach all fours, 8 kneel upright and
+/// 7 kneel tall; backward 10 turn face down, 4 reach all fours and none kneels. Asserted: a
+/// trial below.
+#[test]
+fn get_up_after_untuned_seeded_falls() {
+    let prone = falls(101, 0.0);
+    let supine = falls(102, 180.0);
+    report(&prone, &supine);
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 9);
+    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 7);
+    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 6);
     assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 3);
 }
 
@@ -312,6 +358,22 @@ fn probe_one_fall() {
     let dir: f32 = std::env::var("PROBE_DIR").map_or(0.0, |s| s.parse().unwrap());
     let imp: f32 = std::env::var("PROBE_IMPULSE").map_or(70.0, |s| s.parse().unwrap());
     let secs: f32 = std::env::var("PROBE_SECS").map_or(12.0, |s| s.parse().unwrap());
+    let (dir, imp) = match std::env::var("PROBE_SEED") {
+        Ok(seed) => {
+            let mut seeds = Seeds(seed.parse().unwrap());
+            let centre: f32 = std::env::var("PROBE_CENTRE").map_or(0.0, |s| s.parse().unwrap());
+            let k: usize = std::env::var("PROBE_TRIAL").map_or(0, |s| s.parse().unwrap());
+            let mut v = (0.0, 0.0);
+            for _ in 0..=k {
+                v = (
+                    centre + 30.0 * seeds.next_signed(),
+                    70.0 * (1.0 + 0.2 * seeds.next_signed()),
+                );
+            }
+            v
+        }
+        Err(_) => (dir, imp),
+    };
     let mut sim = common::pushed_humanoid(&CONTROLLERS, dir, imp);
     {
         let sup = sim.supervisor(0).unwrap();
@@ -319,7 +381,10 @@ fn probe_one_fall() {
         let s = sup.state();
         for (k, n) in c.part_names.iter().enumerate() {
             let (m, com) = s.mass_and_com(c, &[k]);
-            eprintln!("part {n:12} m {m:6.2} com {:.3} {:.3} {:.3}", com.x, com.y, com.z);
+            eprintln!(
+                "part {n:12} m {m:6.2} com {:.3} {:.3} {:.3}",
+                com.x, com.y, com.z
+            );
         }
     }
     let t0 = sim.time;
@@ -439,7 +504,14 @@ fn probe_seeds() {
         let t = trial(direction, impulse, 14.0);
         eprintln!(
             "RESULT {i} lying {:?} face_down {:?} all_fours {:?} kneeling {:?} on_feet {:?} standing {:?} max_com {:.2} {}",
-            t.lying_at, t.face_down, t.all_fours, t.kneeling, t.on_feet, t.standing, t.max_com, t.switches.join(">")
+            t.lying_at,
+            t.face_down,
+            t.all_fours,
+            t.kneeling,
+            t.on_feet,
+            t.standing,
+            t.max_com,
+            t.switches.join(">")
         );
     }
 }
