@@ -5,7 +5,8 @@
 //! **How far it gets**: to a tall kneel (up on the knees, the trunk upright, the hands off
 //! the ground), measured in `tests/get_up.rs`: of ten seeded forward falls 9 reach all fours
 //! and 4 kneel tall, of ten backward falls 4 and 2 (other seeds: 10 and 7 forward, 4 and 0
-//! backward), none within 4 s of lying still. It does not yet stand up and hand over to
+//! backward); kneeling comes 5.7-12 s after the body lay still, never within the issue's
+//! 4 s (all fours within 4 s: 8 of 10 forward). It does not yet stand up and hand over to
 //! balance: after the tall kneel it holds the pose and fails at `max_time_s`, and the
 //! supervisor gives the body to whichever controller bids then (the protective fall bids on
 //! a kneeling body, its feet off the ground; the ragdoll otherwise). Why the rise stops
