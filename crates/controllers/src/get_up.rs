@@ -11,10 +11,11 @@
 //! balance: after the tall kneel it holds the pose and fails at `max_time_s`, and the
 //! supervisor gives the body to whichever controller bids then (the protective fall bids on
 //! a kneeling body, its feet off the ground; the ragdoll otherwise). Why the rise stops
-//! there, measured on this rig: the upper arm's hull collides with the chest's, so with the
-//! arms pointing straight out of the chest the shoulders stalled at 45-55 degrees of flexion
-//! under load and the chest sagged onto the head (the all fours now abducts the arms 20
-//! degrees towards the head, which clears it); a squat is statically out of reach (hip 120,
+//! there, measured on this rig: with the arms pointing straight out of the chest the
+//! shoulders stalled at 45-55 degrees of flexion under load and the chest sagged onto the
+//! head, the upper arms touching the chest in every frame (the pair collides) — the likely
+//! cause, since 20 degrees of abduction towards the head, under the same load, lets them
+//! reach 75 (the all fours now does that); a squat is statically out of reach (hip 120,
 //! ankle dorsiflexion 20 degrees: computed by hand from the rig's masses, see the
 //! architecture notes); a bear stance on hands and feet folds into a pike with the
 //! head on the ground; and a world-frame pitch hold of the trunk on the knees is reacted
@@ -279,10 +280,11 @@ fn spec(phase: Phase) -> PhaseSpec {
         },
         // Shoulders flexed 80 and abducted 20 (the arms point out of the chest at the ground,
         // a little towards the head), elbows nearly straight, hips and knees at 90: a table
-        // on hands and knees. Without the abduction the upper arm ran into the chest's hull
-        // (the pair collides) and stopped at 45-55 degrees of flexion under the load: the
-        // arms slanted back, the chest sagged to 0.3 m and the head touched the ground;
-        // with it the shoulders reach 75 and the chest stands at about 0.5 m.
+        // on hands and knees. Without the abduction the shoulders stopped at 45-55 degrees
+        // of flexion under the load, the upper arms touching the chest's hull (the pair
+        // collides; likely the cause, as the same load with the abduction reaches 75): the
+        // arms slanted back, the chest sagged to 0.3 m and the head touched the ground; with
+        // it the chest stands at about 0.5 m.
         Phase::AllFours => PhaseSpec {
             pose: KeyPose {
                 shoulder: [0.0, -80.0, 20.0],
