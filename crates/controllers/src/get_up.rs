@@ -1,12 +1,26 @@
 //! The get-up controller: from lying on the ground, face down (prone) or face up (supine),
-//! onto hands and knees. This module owns [`GetUpController`], its [`GetUpParams`], and the
-//! key poses of its phases.
+//! onto hands and knees and up to kneeling tall. This module owns [`GetUpController`], its
+//! [`GetUpParams`], and the key poses of its phases.
 //!
-//! **How far it gets**: to all fours (hands and knees under the body, the trunk off the
-//! ground), measured in `tests/get_up.rs`. It does not yet stand up and hand over to
-//! balance: every rise from all fours tried so far failed on this rig (see the README's
-//! notes on issue 8), so after all fours it holds the pose and fails at `max_time_s`, and
-//! the supervisor gives the body back to the ragdoll.
+//! **How far it gets**: to a tall kneel (up on the knees, the trunk upright, the hands off
+//! the ground), measured in `tests/get_up.rs`: of ten seeded forward falls 10 reach all
+//! fours and 6 kneel tall, of ten backward falls 5 and 2 (other seeds: 9 and 5 forward, 3
+//! and 0 backward); kneeling comes 5.6-11.3 s after the body lay still, never within the
+//! issue's 4 s (all fours within 4 s: 10 of 10 forward). It does not yet stand up and hand
+//! over to
+//! balance: after the tall kneel it holds the pose and fails at `max_time_s`, and the
+//! supervisor gives the body to whichever controller bids then (the protective fall bids on
+//! a kneeling body, its feet off the ground; the ragdoll otherwise). Why the rise stops
+//! there, measured on this rig: with the arms pointing straight out of the chest the
+//! shoulders stalled at 45-55 degrees of flexion under load and the chest sagged onto the
+//! head, the upper arms touching the chest in every frame (the pair collides) — the likely
+//! cause, since 20 degrees of abduction towards the head, under the same load, lets them
+//! reach 75 (the all fours now does that); a squat is statically out of reach (hip 120,
+//! ankle dorsiflexion 20 degrees: computed by hand from the rig's masses, see the
+//! architecture notes); a bear stance on hands and feet folds into a pike with the
+//! head on the ground; and a world-frame pitch hold of the trunk on the knees is reacted
+//! across the hips, tipping the thighs forward and the COM over the knees. The next step is
+//! the half kneel from the tall kneel, which needs the COM carried over one shin.
 //!
 //! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
 //!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
@@ -19,7 +33,10 @@
 //!   mirrored, reached by ramping every joint's target from where it was at the phase's
 //!   start with a smoothstep over the phase's ramp): prone: `Flatten` (limbs laid out, the
 //!   trunk turned face down) -> `Knees` (knees drawn under the hips: the pelvis lifts) ->
-//!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms). Supine:
+//!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms, settled
+//!   on both hands) -> `SitBack` (hips and knees fully flexed, the hands pushing: the COM
+//!   comes back to the knees) -> `KneelUp` (the trunk upright, sitting on the shins) ->
+//!   `TallKneel` (up on the knees, held). Supine:
 //!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
 //!   side's knee and hand go down in front and pull it over) -> `Knees` ... A body that
 //!   turns face up in a prone phase starts again from `SitUp`.
@@ -32,8 +49,10 @@
 //!   clavicle's own inertia, gave way under the arm's push); the trunk's orientation (pitch
 //!   towards the phase's target along the heading, no roll) by a world-frame PD on the
 //!   whole body's inertia `m r^2`, applied to the pelvis across the hips and to the chest
-//!   across the shoulders, so the limbs braced on the ground carry it. Internal torques
-//!   only: no force from outside the character.
+//!   across the shoulders, so the limbs braced on the ground carry it (across the hips
+//!   alone once the hands are off the ground; sitting back and kneeling tall it corrects
+//!   only the roll, side to side). Internal torques only: no force from outside the
+//!   character.
 //! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`.
 
 use glam::{Quat, Vec2, Vec3};
@@ -77,7 +96,7 @@ impl Default for GetUpParams {
             arm_hertz: 6.0,
             trunk_hertz: 1.5,
             trunk_radius: 0.3,
-            max_time_s: 8.0,
+            max_time_s: 12.0,
         }
     }
 }
@@ -130,9 +149,19 @@ pub enum Phase {
     /// The same limbs, the trunk raised level onto the forearms, which stand upright beside
     /// the chest (elbows bent 90 degrees, upper arms out).
     Hands,
-    /// Straight arms: hands and knees under the body, the trunk off the ground. The last
-    /// phase: it is held.
+    /// Straight arms: hands and knees under the body, the trunk off the ground.
     AllFours,
+    /// Sitting back: hips and knees fully flexed, the hips go back towards the heels while
+    /// the hands still push against the ground: the COM comes back from the hands to just
+    /// behind the knees.
+    SitBack,
+    /// Kneel-sit with the trunk upright over the thighs, the hands off the ground: the body
+    /// rests on its shins, the COM over them.
+    KneelUp,
+    /// Tall kneel: the hips rise (knees at 125 degrees, the thighs 35 degrees back from
+    /// upright), the trunk upright, the COM about 0.1 m behind the knees. The last phase:
+    /// it is held.
+    TallKneel,
 }
 
 /// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
@@ -151,6 +180,7 @@ struct KeyPose {
 }
 
 /// What a phase holds and how long it ramps to it.
+#[derive(Default)]
 struct PhaseSpec {
     pose: KeyPose,
     /// The pose of the side that was higher at the phase's start, when it differs.
@@ -158,6 +188,12 @@ struct PhaseSpec {
     /// The trunk's pitch above the horizontal at the end of the ramp (degrees; 0 face
     /// down, head along the heading; 90 upright); `None`: the trunk is left to the joints.
     pitch_deg: Option<f32>,
+    /// Whether the trunk hold is reacted across the hips only (the hands are off the
+    /// ground: a torque across the shoulders would only swing the arms).
+    hips_only: bool,
+    /// Without a pitch: whether the trunk is still held level side to side (its roll about
+    /// the heading, towards face down).
+    level: bool,
     ramp_s: f32,
     timeout_s: f32,
 }
@@ -178,6 +214,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(80.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
+            ..Default::default()
         },
         // No trunk hold here: measured, it disturbed the roll (backward falls reaching all
         // fours 4 -> 5 of 10 without it, forward 8 -> 10).
@@ -198,6 +235,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: None,
             ramp_s: 0.7,
             timeout_s: 2.0,
+            ..Default::default()
         },
         Phase::Flatten => PhaseSpec {
             pose: KeyPose {
@@ -208,6 +246,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(0.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
+            ..Default::default()
         },
         // Knees apart (abducted 15 degrees) for a wider base: drawn together the body
         // toppled onto its side.
@@ -223,6 +262,7 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(-20.0),
             ramp_s: 0.7,
             timeout_s: 2.0,
+            ..Default::default()
         },
         Phase::Hands => PhaseSpec {
             pose: KeyPose {
@@ -236,22 +276,87 @@ fn spec(phase: Phase) -> PhaseSpec {
             pitch_deg: Some(10.0),
             ramp_s: 0.5,
             timeout_s: 2.0,
+            ..Default::default()
         },
-        // Shoulders flexed 80 (the arms point out of the chest at the ground), elbows
-        // nearly straight, hips and knees at 90: a table on hands and knees.
+        // Shoulders flexed 80 and abducted 20 (the arms point out of the chest at the ground,
+        // a little towards the head), elbows nearly straight, hips and knees at 90: a table
+        // on hands and knees. Without the abduction the shoulders stopped at 45-55 degrees
+        // of flexion under the load, the upper arms touching the chest's hull (the pair
+        // collides; likely the cause, as the same load with the abduction reaches 75): the
+        // arms slanted back, the chest sagged to 0.3 m and the head touched the ground; with
+        // it the chest stands at about 0.5 m.
         Phase::AllFours => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, -80.0, 0.0],
+                shoulder: [0.0, -80.0, 20.0],
                 elbow: [0.0, -5.0, 0.0],
                 hip: [0.0, -90.0, 15.0],
                 knee: [0.0, 90.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
-            upper_side: None,
             pitch_deg: Some(0.0),
             ramp_s: 0.85,
             timeout_s: 2.0,
+            ..Default::default()
+        },
+        // Hips and knees fully flexed (the hips go back over the heels), the arms pushing
+        // forward against the ground (shoulders towards 100): the COM comes back from the
+        // hands to just behind the knees. No pitch hold: the trunk's hold, reacted across
+        // the hips, opposed the hip flexion and the hips stayed at 90. Only the roll is
+        // held (knees drawn together, the body tipped over sideways). Knees apart 25.
+        Phase::SitBack => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, -100.0, 0.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -120.0, 25.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, 40.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            level: true,
+            hips_only: true,
+            ramp_s: 1.6,
+            timeout_s: 3.0,
+            ..Default::default()
+        },
+        // The trunk upright over the thighs (hips 45: the knees at their 135-degree limit
+        // hold the thighs 45 degrees above the shins), the arms down in front.
+        Phase::KneelUp => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, -60.0, -40.0],
+                elbow: [0.0, -10.0, 0.0],
+                hip: [0.0, -45.0, 25.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, 40.0, 0.0],
+                ..Default::default()
+            },
+            pitch_deg: Some(85.0),
+            hips_only: true,
+            ramp_s: 1.2,
+            timeout_s: 3.0,
+            ..Default::default()
+        },
+        // Knees at 125 (the thighs 35 degrees back from upright: the hips stay about 0.15 m
+        // behind the knees, the COM about as far) and hips at 30, so the trunk is upright.
+        // Joints and the roll hold only: a world-frame pitch hold, reacted across the hips,
+        // tipped the thighs forward and the COM over the knees (the body fell onto its
+        // hands), and so did a lean that fed the COM's distance from the knees back into the
+        // pitch. The last phase: held until `max_time_s`.
+        Phase::TallKneel => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, -60.0, -40.0],
+                elbow: [0.0, -10.0, 0.0],
+                hip: [0.0, -30.0, 15.0],
+                knee: [0.0, 125.0, 0.0],
+                ankle: [0.0, 40.0, 0.0],
+                ..Default::default()
+            },
+            level: true,
+            hips_only: true,
+            ramp_s: 1.2,
+            timeout_s: f32::INFINITY,
+            ..Default::default()
         },
     }
 }
@@ -262,7 +367,10 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
-        Phase::AllFours => None,
+        Phase::AllFours => Some(Phase::SitBack),
+        Phase::SitBack => Some(Phase::KneelUp),
+        Phase::KneelUp => Some(Phase::TallKneel),
+        Phase::TallKneel => None,
     }
 }
 
@@ -499,6 +607,8 @@ impl GetUpController {
         ctx: &ControlContext,
         pitch: f32,
         roll: f32,
+        hips_only: bool,
+        roll_only: bool,
     ) -> Result<(), ControllerError> {
         let c = ctx.character();
         let s = ctx.state();
@@ -513,14 +623,24 @@ impl GetUpController {
         let inertia = s.mass * self.params.trunk_radius * self.params.trunk_radius;
         let w = std::f32::consts::TAU * self.params.trunk_hertz;
         let torque = inertia * (w * w * error - 2.0 * w * s.body_velocities[pelvis].angular);
-        for role in [Role::Hip, Role::Shoulder] {
+        // Only the part about the heading (the roll, side to side), when the pitch is left to
+        // the joints.
+        let torque = if roll_only { h * torque.dot(h) } else { torque };
+        let roles: &[Role] = if hips_only {
+            &[Role::Hip]
+        } else {
+            &[Role::Hip, Role::Shoulder]
+        };
+        let share = 1.0 / roles.len() as f32;
+        for &role in roles {
             let set: Vec<usize> = (0..self.joints.len())
                 .filter(|&j| self.joints[j].role == role)
                 .collect();
             for &j in &set {
                 // Half on the pelvis (across the hips), half on the chest (across the
                 // shoulders, whose torque the clavicle passes on): +t on the body above.
-                self.add_torque(j, -torque * 0.5 / set.len() as f32);
+                // With the hands off the ground all of it goes across the hips.
+                self.add_torque(j, -torque * share / set.len() as f32);
             }
         }
         Ok(())
@@ -583,9 +703,33 @@ impl GetUpController {
                 let trunk_free = ["pelvis", "spine", "chest", "head"]
                     .iter()
                     .all(|n| c.part(n).is_none_or(|k| !s.non_foot_contacts.contains(&k)));
-                ramp && trunk_free && s.com_height > 0.3
+                // Settled on both hands before it sits back: a sit-back from one hand tipped
+                // the body over sideways.
+                let touching = |names: [&str; 2]| {
+                    names
+                        .iter()
+                        .any(|n| c.part(n).is_some_and(|k| s.non_foot_contacts.contains(&k)))
+                };
+                let settled = touching(["hand_l", "forearm_l"])
+                    && touching(["hand_r", "forearm_r"])
+                    && s.com_velocity.length() < 0.25;
+                ramp && trunk_free && s.com_height > 0.3 && settled
             }
+            Phase::SitBack => ramp,
+            // The hands off the ground: on the shins alone.
+            Phase::KneelUp => ramp && self.only_touching(ctx, &["shin", "foot"]),
+            Phase::TallKneel => false,
         }
+    }
+
+    /// Whether every part touching the ground other than the feet is named with one of
+    /// `prefixes`.
+    fn only_touching(&self, ctx: &ControlContext, prefixes: &[&str]) -> bool {
+        let c = ctx.character();
+        ctx.state()
+            .non_foot_contacts
+            .iter()
+            .all(|&k| prefixes.iter().any(|p| c.part_names[k].starts_with(p)))
     }
 }
 
@@ -719,7 +863,12 @@ impl Controller for GetUpController {
             } else {
                 self.roll_from * (1.0 - blend)
             };
-            self.hold_trunk(ctx, pitch, roll)?;
+            self.hold_trunk(ctx, pitch, roll, sp.hips_only, false)?;
+        } else if sp.level {
+            // Held at the pitch it has: only the roll is corrected.
+            let up = Self::pelvis_axes(ctx)?.1;
+            let pitch = up.y.clamp(-1.0, 1.0).asin();
+            self.hold_trunk(ctx, pitch, 0.0, sp.hips_only, true)?;
         }
         // Every explicit torque of a joint together stays within the joint's human cap
         // (its drive, capped alike, comes on top).

@@ -2,7 +2,8 @@
 //! (supine), each pushed at the pelvis in a direction within +-30 degrees and with an impulse
 //! within +-20 %, with the supervisor running ragdoll, balance, protective_fall and get_up and
 //! no hand-holding. Per trial it measures, from the moment the body lies still, how far the
-//! get-up comes: all fours (hands and knees, trunk off the ground), on the feet, standing
+//! get-up comes: all fours (hands and knees, trunk off the ground), kneeling upright (on the
+//! shins, hands off the ground), kneeling tall (up on the knees), on the feet, standing
 //! (balance active, the COM above 90 % of its standing height and over the support polygon
 //! for a second).
 
@@ -26,6 +27,13 @@ struct Trial {
     face_down: Option<f32>,
     /// The trunk lifted off the ground with hands and knees (or feet) under it.
     all_fours: Option<f32>,
+    /// Kneeling upright: the pelvis within 25 degrees of upright, the hands and the trunk
+    /// off the ground (only shins, knees and feet touching), the chest above 0.6 m, held for
+    /// half a second (the time is the start of that half second).
+    kneeling: Option<f32>,
+    /// Kneeling tall: kneeling as above with the head above 1.1 m (sitting on the heels it
+    /// is at 0.95-1.05 m, up on the knees at 1.13-1.17 m), held for half a second.
+    tall_kneel: Option<f32>,
     /// Both feet on the ground carrying it, nothing but the hands touching besides.
     on_feet: Option<f32>,
     /// Standing: balance active, COM above 90 % of standing height and over the polygon,
@@ -69,6 +77,8 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
         ..Default::default()
     };
     let mut upright_since: Option<f32> = None;
+    let mut kneeling_since: Option<f32> = None;
+    let mut tall_since: Option<f32> = None;
     let mut last_active = String::new();
     for _ in 0..(seconds * 60.0) as usize {
         sim.step().unwrap();
@@ -107,6 +117,29 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
             && s.body_coms[trunk[2]].y > 0.3
         {
             out.all_fours = Some(since);
+        }
+        let kneels = trunk_free
+            && s.trunk_tilt < 25f32.to_radians()
+            && s.body_coms[trunk[2]].y > 0.6
+            && s.non_foot_contacts.iter().all(|&k| {
+                let n = &c.part_names[k];
+                n.starts_with("shin") || n.starts_with("thigh") || n.starts_with("foot")
+            });
+        if kneels {
+            let from = *kneeling_since.get_or_insert(since);
+            if out.kneeling.is_none() && since - from >= 0.5 {
+                out.kneeling = Some(from);
+            }
+        } else {
+            kneeling_since = None;
+        }
+        if kneels && s.body_coms[trunk[3]].y > 1.1 {
+            let from = *tall_since.get_or_insert(since);
+            if out.tall_kneel.is_none() && since - from >= 0.5 {
+                out.tall_kneel = Some(from);
+            }
+        } else {
+            tall_since = None;
         }
         let feet = !s.feet_on_ground.is_empty() && s.feet_on_ground.iter().all(|&f| f);
         let only_hands = s
@@ -153,17 +186,19 @@ fn falls(seed: u64, centre_deg: f32) -> Vec<Trial> {
 fn show(label: &str, trials: &[Trial]) {
     let f = |t: Option<f32>| t.map_or("-".to_owned(), |t| format!("{t:.2}"));
     eprintln!(
-        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | on feet | standing | max COM | controllers from lying still"
+        "{label}: dir deg | impulse N s | lay still at | prone | face down | all fours | kneeling | tall kneel | on feet | standing | max COM | controllers from lying still"
     );
     for t in trials {
         eprintln!(
-            "  {:7.1} | {:5.1} | {} | {:?} | {} | {} | {} | {} | {:.2} | {}",
+            "  {:7.1} | {:5.1} | {} | {:?} | {} | {} | {} | {} | {} | {} | {:.2} | {}",
             t.direction_deg,
             t.impulse_ns,
             f(t.lying_at),
             t.prone,
             f(t.face_down),
             f(t.all_fours),
+            f(t.kneeling),
+            f(t.tall_kneel),
             f(t.on_feet),
             f(t.standing),
             t.max_com,
@@ -179,31 +214,27 @@ fn count(trials: &[Trial], f: impl Fn(&Trial) -> Option<f32>, within: f32) -> us
         .count()
 }
 
-/// Ten forward and ten backward seeded falls. The figures are printed (run with
-/// `--nocapture`). The goal (standing, balance taking over, in 9 of 10 within 4 s)
-/// is not reached: the controller gets as far as all fours, and the assertions are what it
-/// measurably reaches with this seed (8 of 10 forward falls reach all fours; of the
-/// backward falls 6 turn face down and 4 reach all fours), a trial or two below the
-/// measured counts, since the counts move by a trial or two with small changes anywhere in
-/// the simulation (the falls are chaotic).
-#[test]
-fn get_up_after_seeded_falls() {
-    let prone = falls(81, 0.0);
-    let supine = falls(82, 180.0);
-    show("forward falls", &prone);
-    show("backward falls", &supine);
-    for (label, trials) in [("forward", &prone), ("backward", &supine)] {
+/// Prints the figures of `prone` and `supine` (run with `--nocapture`) and checks what every
+/// trial must do whatever it reaches: lie still, be taken by get_up and handed on clean.
+fn report(prone: &[Trial], supine: &[Trial]) {
+    show("forward falls", prone);
+    show("backward falls", supine);
+    for (label, trials) in [("forward", prone), ("backward", supine)] {
         eprintln!(
-            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), on feet within 4 s {}, standing within 4 s {}",
+            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), kneeling {} (within 4 s {}), tall kneel {} (within 4 s {}), on feet within 4 s {}, standing within 4 s {}",
             trials.iter().filter(|t| t.lying_at.is_some()).count(),
             count(trials, |t| t.face_down, f32::INFINITY),
             count(trials, |t| t.all_fours, f32::INFINITY),
             count(trials, |t| t.all_fours, 4.0),
+            count(trials, |t| t.kneeling, f32::INFINITY),
+            count(trials, |t| t.kneeling, 4.0),
+            count(trials, |t| t.tall_kneel, f32::INFINITY),
+            count(trials, |t| t.tall_kneel, 4.0),
             count(trials, |t| t.on_feet, 4.0),
             count(trials, |t| t.standing, 4.0),
         );
     }
-    for t in prone.iter().chain(&supine) {
+    for t in prone.iter().chain(supine) {
         // Every fall ends lying still and get_up takes the body, and hands it on clean.
         assert!(t.lying_at.is_some(), "{t:?}");
         assert!(t.switches.iter().any(|n| n == "get_up"), "{t:?}");
@@ -214,9 +245,45 @@ fn get_up_after_seeded_falls() {
     // precomputed: these falls are chaotic), so nine of ten each way.
     assert!(prone.iter().filter(|t| t.prone == Some(true)).count() >= 9);
     assert!(supine.iter().filter(|t| t.prone == Some(false)).count() >= 9);
-    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 7);
+}
+
+/// Ten forward and ten backward seeded falls (seeds 81 and 82, the ones the phases were
+/// tuned on). The goal (standing, balance taking over, in 9 of 10 within 4 s) is not
+/// reached: the controller gets as far as kneeling tall and holds it until `max_time_s`.
+/// Measured at this commit: forward falls 10 of 10 reach all fours (all within 4 s), 6 kneel
+/// upright and 6 kneel tall; backward falls 6 turn face down, 5 reach all fours, 4 kneel
+/// upright and 2 kneel tall (one of the ten rolled onto its front on landing and went the
+/// prone way); none kneels within 4 s of lying still (kneeling comes 5.6-11.3 s after). The
+/// assertions are a trial below the measured counts, since the counts move by a trial or
+/// two with any change anywhere in the simulation (the falls are chaotic: rounding one
+/// vector's length differently moved the backward all fours from 4 to 2).
+#[test]
+fn get_up_after_seeded_falls() {
+    let prone = falls(81, 0.0);
+    let supine = falls(82, 180.0);
+    report(&prone, &supine);
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 9);
+    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 5);
+    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 5);
     assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 5);
-    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 3);
+    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 4);
+    assert!(count(&supine, |t| t.kneeling, f32::INFINITY) >= 3);
+    assert!(count(&supine, |t| t.tall_kneel, f32::INFINITY) >= 1);
+}
+
+/// The same on seeds 101 and 102, never tuned on: what the sequence does on falls it was not
+/// fitted to. Measured at this commit: forward 9 of 10 reach all fours (all 9 within 4 s),
+/// 6 kneel upright and 5 kneel tall; backward 6 turn face down, 3 reach all fours and none
+/// kneels. Asserted: a trial below.
+#[test]
+fn get_up_after_untuned_seeded_falls() {
+    let prone = falls(101, 0.0);
+    let supine = falls(102, 180.0);
+    report(&prone, &supine);
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 8);
+    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 5);
+    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 4);
+    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 2);
 }
 
 /// A standing character with get_up in its set: get_up never bids, standing quietly or
