@@ -62,7 +62,7 @@ impl Source {
                 }
                 Ok(SceneFile::single(
                     m,
-                    &["ragdoll", "balance", "protective_fall"],
+                    &["ragdoll", "balance", "protective_fall", "get_up"],
                 ))
             }
             Source::Scene(p) => Ok(SceneFile::load(p)?),

@@ -176,9 +176,15 @@ fn push_buttons_push_like_the_push_test() {
     session.push.direction_deg = 0.0;
     session.push_button(0).unwrap();
     session.run_frames(180);
-    // 60 N s from behind is beyond the ankle strategy: the character falls.
+    // 60 N s from behind is beyond the ankle strategy: the character falls and lies on the
+    // ground, held by the ragdoll or already by the get-up.
     let sup = session.sim.supervisor(0).unwrap();
-    assert_eq!(sup.active_name(), "ragdoll");
+    assert!(
+        ["ragdoll", "get_up"].contains(&sup.active_name()),
+        "{}",
+        sup.active_name()
+    );
+    assert!(!sup.state().non_foot_contacts.is_empty(), "on the ground");
     drop(sup);
     // An unknown body is an error with a message, nothing scheduled.
     session.push.body = "tail".into();
@@ -316,12 +322,20 @@ fn panels_run_headless_and_leave_room_for_the_scene() {
     let names: Vec<&str> = view.bids.iter().map(|b| b.controller.as_str()).collect();
     assert_eq!(
         names,
-        ["ragdoll", "balance", "protective_fall", "pose_tracking"]
+        [
+            "ragdoll",
+            "balance",
+            "protective_fall",
+            "get_up",
+            "pose_tracking"
+        ]
     );
     // Balance is active and bids 1 with weight 1; the ragdoll bids its constant 0.1; the
-    // tracker bids nothing for the goal Stand.
+    // protective fall and the get-up bid nothing on a standing body, the tracker nothing for
+    // the goal Stand.
     assert_eq!(view.bids[2].effective, 0.0);
     assert_eq!(view.bids[3].effective, 0.0);
+    assert_eq!(view.bids[4].effective, 0.0);
     assert!((view.bids[1].effective - 1.0).abs() < 1e-6);
     assert!((view.bids[0].effective - 0.1).abs() < 1e-6);
     assert!(view.bid_history.len() >= 5);
@@ -366,4 +380,32 @@ fn follow_goal_hands_the_body_to_the_pose_tracker_and_a_push_ends_it_in_a_protec
         .find(|r| r.previous == "pose_tracking")
         .expect("the tracker hands over");
     assert_eq!(away.winner, "protective_fall");
+}
+
+/// The push buttons knock the character down and the get-up takes it from the ground: a
+/// 90 N s push from behind is beyond every strategy, the protective fall catches it, and once
+/// the body lies still the get-up bids and wins (how far it gets is measured in the
+/// controllers' tests).
+#[test]
+fn a_push_from_the_buttons_ends_on_the_ground_and_the_get_up_takes_over() {
+    let mut session = humanoid();
+    session.run_frames(30);
+    session.push.impulse_ns = 90.0;
+    session.push.direction_deg = 0.0;
+    session.push_button(0).unwrap();
+    // Falling takes about a second, lying still another; give it five.
+    session.run_frames(300);
+    let sup = session.sim.supervisor(0).unwrap();
+    let winners: Vec<&str> = sup
+        .timeline()
+        .switches
+        .iter()
+        .map(|r| r.winner.as_str())
+        .collect();
+    let fall = winners.iter().position(|&w| w == "protective_fall");
+    let get_up = winners.iter().position(|&w| w == "get_up");
+    assert!(
+        matches!((fall, get_up), (Some(f), Some(g)) if f < g),
+        "switches {winners:?}"
+    );
 }
