@@ -8,7 +8,7 @@
 //! Every few seconds (uniformly `push_every_s` to 5/3 of it) one character, chosen by a seeded
 //! sequence, is pushed at the pelvis for 0.2 s in a random direction with a random impulse;
 //! a character that has lain still on the ragdoll for a second is placed standing at its spawn
-//! point (its bind pose on the floor: the get-up controller reaches all fours, not standing,
+//! point (its bind pose on the floor: the get-up controller reaches a tall kneel at best, not standing,
 //! so the soak does not use it; its default set leaves it out).
 
 use glam::Vec2;
