@@ -47,14 +47,13 @@ const SLIDING_FRACTION: f32 = 0.98;
 /// step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ContactRow {
-    /// `rA x d` (m), with `rA` the lever arm from A's centre of mass at the start of the step
-    /// (world): A's angular velocity along it is A's share of the row's speed.
+    /// `anchor_a x d` (m): A's angular velocity along it is A's share of the row's speed.
     pub lever_a: Vec3A,
-    /// `rB x d` (m).
+    /// `anchor_b x d` (m).
     pub lever_b: Vec3A,
-    /// `IA^-1 (rA x d)` (1/(kg m)): A's angular velocity change per unit impulse.
+    /// `IA^-1 (anchor_a x d)` (1/(kg m)): A's angular velocity change per unit impulse.
     pub angular_a: Vec3A,
-    /// `IB^-1 (rB x d)` (1/(kg m)).
+    /// `IB^-1 (anchor_b x d)` (1/(kg m)).
     pub angular_b: Vec3A,
 }
 
@@ -140,11 +139,13 @@ impl PairVelocities {
 /// One point of a contact constraint.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ContactConstraintPoint {
-    /// The lever arm from A's centre of mass at the start of the step (world, m) in A's body
-    /// axes, to follow A's rotation within the step (the rows keep the start's lever arms in
-    /// their Jacobians).
+    /// Lever arm from A's centre of mass at the start of the step (m, world).
+    pub anchor_a: Vec3,
+    /// Lever arm from B's centre of mass at the start of the step (m, world).
+    pub anchor_b: Vec3,
+    /// `anchor_a` in A's body axes, to follow A's rotation within the step.
     pub body_anchor_a: Vec3,
-    /// B's lever arm in B's body axes.
+    /// `anchor_b` in B's body axes.
     pub body_anchor_b: Vec3,
     /// Separation minus the anchors' offset along the normal at the start (m).
     pub base_separation: f32,
@@ -298,6 +299,8 @@ impl ContactConstraint {
             }
             let lever = rb - ra;
             *p = ContactConstraintPoint {
+                anchor_a: ra,
+                anchor_b: rb,
                 body_anchor_a: body_ra,
                 body_anchor_b: body_rb,
                 friction_anchor,
