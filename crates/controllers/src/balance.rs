@@ -246,7 +246,39 @@ impl Controller for BalanceController {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+    fn step(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
+        self.step_on(ctx, dt, None, None)
+    }
+
+    fn deactivate(&mut self, ctx: &mut ControlContext) {
+        for j in 0..ctx.character().joints.len() {
+            // Errors here mean the joint is gone; there is nothing left to remove then.
+            let _ = ctx.reset_drives(j);
+        }
+        self.ankles.clear();
+        self.beyond_since = None;
+        self.commanded_cop = None;
+        self.active = false;
+    }
+
+    fn clone_box(&self) -> Option<Box<dyn Controller>> {
+        Some(Box::new(self.clone()))
+    }
+}
+
+impl BalanceController {
+    /// One frame of the ankle strategy (what [`Controller::step`] runs with `None, None`).
+    /// `lifted` (an index into `Character::feet`) is a foot in the air by intent — a
+    /// stepping controller's swing foot — whose ankle gets no torque even while its toe
+    /// still touches; `centre` (world XZ) replaces the support polygon's centre as where
+    /// the COM is brought.
+    pub(crate) fn step_on(
+        &mut self,
+        ctx: &mut ControlContext,
+        _dt: f32,
+        lifted: Option<usize>,
+        centre: Option<Vec2>,
+    ) -> Result<(), ControllerError> {
         let p = self.params.clone();
         let s = ctx.state();
         let character = ctx.character();
@@ -257,7 +289,7 @@ impl Controller for BalanceController {
         } else {
             self.beyond_since = None;
         }
-        let Some(centre) = s.support.centre() else {
+        let Some(centre) = centre.or_else(|| s.support.centre()) else {
             self.commanded_cop = None;
             return Ok(());
         };
@@ -281,7 +313,7 @@ impl Controller for BalanceController {
             let Some(i) = character.feet.iter().position(|&f| f == foot) else {
                 continue;
             };
-            if !s.feet_on_ground[i] {
+            if !s.feet_on_ground[i] || lifted == Some(i) {
                 continue;
             }
             let sole = sole_polygon(&character.foot_soles[i], &s.body_poses[foot])
@@ -318,20 +350,5 @@ impl Controller for BalanceController {
             ctx.add_joint_torque(j, torque)?;
         }
         Ok(())
-    }
-
-    fn deactivate(&mut self, ctx: &mut ControlContext) {
-        for j in 0..ctx.character().joints.len() {
-            // Errors here mean the joint is gone; there is nothing left to remove then.
-            let _ = ctx.reset_drives(j);
-        }
-        self.ankles.clear();
-        self.beyond_since = None;
-        self.commanded_cop = None;
-        self.active = false;
-    }
-
-    fn clone_box(&self) -> Option<Box<dyn Controller>> {
-        Some(Box::new(self.clone()))
     }
 }

@@ -29,6 +29,7 @@ pub mod scene;
 pub mod sim;
 pub mod soak;
 pub mod state;
+pub mod stepping;
 pub mod supervisor;
 
 pub use balance::{BalanceController, BalanceParams};
@@ -43,6 +44,7 @@ pub use ragdoll::RagdollController;
 pub use registry::{ControllerRegistry, ModelContext};
 pub use scene::SceneFile;
 pub use sim::{FrameTiming, Push, SimEvent, Simulation, SimulationSnapshot, character_settings};
+pub use stepping::{SteppingController, SteppingParams};
 pub use state::{CharacterState, JointState, SupportPolygon};
 pub use supervisor::{
     Bid, BiddingRound, RoundReason, Supervisor, SupervisorConfig, Timeline, run_supervisors,

@@ -17,6 +17,7 @@ use crate::get_up::{GetUpController, GetUpParams};
 use crate::pose_tracking::{PoseTrackingController, PoseTrackingParams};
 use crate::protective::{ProtectiveFallController, ProtectiveFallParams};
 use crate::ragdoll::RagdollController;
+use crate::stepping::{SteppingController, SteppingParams};
 
 /// Builds a controller from its parameters (a TOML table, empty for the defaults).
 pub type Factory =
@@ -53,7 +54,7 @@ enum Entry {
 /// registry.register("limp", |_params| Ok(Box::new(RagdollController)));
 /// assert_eq!(
 ///     registry.names(),
-///     ["balance", "get_up", "limp", "pose_tracking", "protective_fall", "ragdoll"]
+///     ["balance", "get_up", "limp", "pose_tracking", "protective_fall", "ragdoll", "stepping"]
 /// );
 /// let balance = registry.create("balance", &toml::Table::new()).unwrap();
 /// assert_eq!(balance.name(), "balance");
@@ -70,7 +71,8 @@ impl ControllerRegistry {
         Self::default()
     }
 
-    /// The built-in controllers: `ragdoll`, `balance`, `protective_fall`, `get_up` and `pose_tracking` (model-aware).
+    /// The built-in controllers: `ragdoll`, `balance`, `stepping`, `protective_fall`, `get_up`
+    /// and `pose_tracking` (model-aware).
     pub fn with_builtins() -> Self {
         let mut r = Self::new();
         r.register("ragdoll", |params| {
@@ -87,6 +89,13 @@ impl ControllerRegistry {
                 .try_into()
                 .map_err(|e| ControllerError::config(format!("balance parameters: {e}")))?;
             Ok(Box::new(BalanceController::new(p)))
+        });
+        r.register("stepping", |params| {
+            let p: SteppingParams = params
+                .clone()
+                .try_into()
+                .map_err(|e| ControllerError::config(format!("stepping parameters: {e}")))?;
+            Ok(Box::new(SteppingController::new(p)?))
         });
         r.register("protective_fall", |params| {
             let p: ProtectiveFallParams = params

@@ -324,6 +324,14 @@ pub struct CharacterState {
 }
 
 impl CharacterState {
+    /// The pelvis's up axis in the world: its bind-pose up (world +Y when the character
+    /// first stood) turned with it; `None` before the first update. `trunk_tilt` is its
+    /// angle from +Y.
+    pub fn pelvis_up(&self, pelvis: usize) -> Option<Vec3> {
+        let up_local = self.pelvis_up_local?;
+        Some(self.body_poses.get(pelvis)?.transform_vector(up_local))
+    }
+
     /// Total mass (kg) and world centre of mass of the parts `parts` (their body COMs this
     /// frame); the COM is the origin for a massless set.
     pub fn mass_and_com(&self, character: &Character, parts: &[usize]) -> (f32, Vec3) {
