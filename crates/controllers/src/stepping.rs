@@ -64,10 +64,25 @@ pub struct SteppingParams {
     /// After the recovery steps, feet farther apart than this (m) are brought together by a
     /// closing step of the rear foot beside the front one.
     pub closing_distance: f32,
+    /// The COM must be slower than this (m/s) for the closing step to begin shifting it over
+    /// the front foot, and again for the rear foot to lift.
+    pub close_speed: f32,
+    /// A closing step lands at most this far behind the front foot's centre, level with the
+    /// COM (m).
+    pub close_back: f32,
+    /// The rear foot lifts for the closing step once the COM is within this distance of the
+    /// front foot's sole (m; it need not be over it: the closing foot lands beside the COM).
+    pub close_reach: f32,
     /// Stance width of a closing step: the rear foot lands this far beside the front (m).
     pub stance_width: f32,
     /// Natural frequency of the swing leg's drives (Hz).
     pub swing_hertz: f32,
+    /// Natural frequency of the swing foot's drive that keeps its sole flat (Hz).
+    pub foot_hertz: f32,
+    /// Largest angular velocity of a swing segment's target fed forward to its damping
+    /// (rad/s): the target is recomputed each frame from the running capture point, and
+    /// its finite difference can jump.
+    pub max_swing_rate: f32,
     /// Natural frequency of the pelvis's hold upright during a swing (Hz): the stance hip
     /// turns the pelvis back to its orientation at lift-off, about the body above it.
     pub trunk_hertz: f32,
@@ -86,22 +101,27 @@ pub struct SteppingParams {
 impl Default for SteppingParams {
     fn default() -> Self {
         SteppingParams {
-            swing_s: 0.35,
+            swing_s: 0.3,
             clearance: 0.06,
-            max_step: 0.6,
+            max_step: 0.75,
             min_width: 0.12,
-            beyond: 0.15,
-            lateral_margin: 0.06,
+            beyond: 0.05,
+            lateral_margin: 0.03,
             max_steps: 3,
-            restep_margin: 0.02,
+            restep_margin: 0.06,
             touchdown_s: 0.1,
             closing_distance: 0.3,
+            close_speed: 0.3,
+            close_back: 0.12,
+            close_reach: 0.04,
             stance_width: 0.2,
             swing_hertz: 8.0,
-            trunk_hertz: 1.5,
+            foot_hertz: 10.0,
+            max_swing_rate: 15.0,
+            trunk_hertz: 5.0,
             max_tilt_deg: 30.0,
             fail_tilt_deg: 45.0,
-            min_hold_s: 1.0,
+            min_hold_s: 0.3,
             settle_speed: 0.1,
             balance: BalanceParams::default(),
         }
@@ -130,7 +150,12 @@ impl SteppingParams {
             ("closing_distance", self.closing_distance),
             ("touchdown_s", self.touchdown_s),
             ("stance_width", self.stance_width),
+            ("close_back", self.close_back),
+            ("close_reach", self.close_reach),
+            ("close_speed", self.close_speed),
             ("trunk_hertz", self.trunk_hertz),
+            ("max_swing_rate", self.max_swing_rate),
+            ("foot_hertz", self.foot_hertz),
             ("beyond", self.beyond),
             ("max_tilt_deg", self.max_tilt_deg),
             ("fail_tilt_deg", self.fail_tilt_deg),
@@ -179,6 +204,8 @@ struct Swing {
     closing: Option<Vec2>,
     /// The ankle's height above its sole's ground at lift-off (m).
     ankle_height: f32,
+    /// The wanted bone directions (world) of thigh and shin last frame (for their rate).
+    wanted: [Option<Vec3>; 2],
     /// The world rotations of thigh and shin at lift-off, and their bone directions.
     thigh: (Quat, Vec3),
     shin: (Quat, Vec3),
@@ -212,6 +239,10 @@ pub struct SteppingController {
     closing: Option<(usize, Vec2, Vec2)>,
     /// The leg that stepped last in this recovery.
     last_leg: Option<usize>,
+    /// The direction (world XZ, unit) of the first recovery step: the way the body went.
+    recovery_direction: Option<Vec2>,
+    /// Whether the closing step has been taken (one per recovery).
+    closed: bool,
 }
 
 /// World position of a joint's anchor on its parent body.
@@ -219,6 +250,48 @@ fn anchor(world: &hecs::World, joint: hecs::Entity) -> Option<Vec3> {
     let j = world.get::<&Joint>(joint).ok()?;
     let pa = *world.get::<&Pose>(j.body_a).ok()?;
     Some(pa.transform_point(j.local_frame_a.position))
+}
+
+/// A foot turned flat: `rotation` (the foot's world rotation) with its sole's normal turned
+/// onto world up, yaw kept; and the sole's centre from the ankle (world, the foot flat).
+/// `sole` is the foot's sole in its body frame, `ankle_on_foot` the ankle joint's anchor on
+/// the foot. A sole of fewer than 3 vertices leaves the rotation as it is.
+fn flat_foot(sole: &[Vec3], ankle_on_foot: Vec3, rotation: Quat) -> (Quat, Vec3) {
+    if sole.len() < 3 {
+        return (rotation, Vec3::ZERO);
+    }
+    let centre = sole.iter().copied().sum::<Vec3>() / sole.len() as f32;
+    // The sole's plane: its longest chord and the vertex farthest from that chord's line.
+    let mut chord = (sole[0], sole[1], 0.0f32);
+    for (i, &a) in sole.iter().enumerate() {
+        for &b in &sole[i + 1..] {
+            let d = a.distance_squared(b);
+            if d > chord.2 {
+                chord = (a, b, d);
+            }
+        }
+    }
+    let (a, b, _) = chord;
+    let axis = (b - a).normalize_or_zero();
+    let far = sole
+        .iter()
+        .copied()
+        .max_by(|p, q| {
+            let dp = (*p - a).reject_from_normalized(axis).length_squared();
+            let dq = (*q - a).reject_from_normalized(axis).length_squared();
+            dp.total_cmp(&dq)
+        })
+        .unwrap_or(centre);
+    let mut normal = (b - a).cross(far - a).normalize_or_zero();
+    // Up, towards the foot's body (its frame's origin lies above its sole).
+    if normal.dot(-centre) < 0.0 {
+        normal = -normal;
+    }
+    if normal == Vec3::ZERO {
+        return (rotation, rotation * (centre - ankle_on_foot));
+    }
+    let flat = (arc(rotation * normal, Vec3::Y) * rotation).normalize();
+    (flat, flat * (centre - ankle_on_foot))
 }
 
 /// Shortest rotation taking unit `from` to unit `to`.
@@ -241,6 +314,8 @@ impl SteppingController {
             given_up: false,
             last_leg: None,
             closing: None,
+            recovery_direction: None,
+            closed: false,
         })
     }
 
@@ -306,45 +381,48 @@ impl SteppingController {
     /// then swings the rear foot beside it.
     fn plan_closing(&mut self, ctx: &ControlContext) -> Result<(), ControllerError> {
         let s = ctx.state();
+        let p = &self.params;
         if self.legs.len() != 2 {
             return Ok(());
         }
-        if self.closing.is_none() {
-            let centres: Vec<Option<Vec2>> = self
-                .legs
-                .iter()
-                .map(|l| s.foot_supports.get(l.foot_index).and_then(|f| f.centre()))
-                .collect();
-            let (Some(a), Some(b)) = (centres[0], centres[1]) else {
-                return Ok(());
-            };
-            if a.distance(b) <= self.params.closing_distance {
+        // The COM must first come to rest: shifting it over the front foot while it still
+        // moved overshot.
+        let slow = s.com_velocity.length() < p.close_speed && s.capture_point_to_support_edge > 0.0;
+        if self.closing.is_none() && slow && !self.closed {
+            let (a, b) = (self.sole_centre(ctx, 0), self.sole_centre(ctx, 1));
+            if a.distance(b) <= p.closing_distance {
                 return Ok(());
             }
-            // The front foot is the one that stepped last; the other closes up beside it.
-            let Some(front) = self.last_leg else {
-                return Ok(());
-            };
-            let rear = 1 - front;
-            let front_centre = centres[front].unwrap_or(a);
-            let rear_centre = centres[rear].unwrap_or(b);
+            // The front foot is the one farther along the COM's way (the facing when it is
+            // at rest); the other closes up beside it.
             let facing = ctx.character().facing();
+            let forward = Vec2::new(facing.x, facing.z);
+            let way = self.recovery_direction.unwrap_or(forward);
+            let front = if (a - b).dot(way) >= 0.0 { 0 } else { 1 };
+            let rear = 1 - front;
+            let (front_centre, rear_centre) = if front == 0 { (a, b) } else { (b, a) };
             let right = Vec2::new(-facing.z, facing.x);
-            let side = (rear_centre - front_centre).dot(right).signum();
-            let land = front_centre + right * side * self.params.stance_width;
+            // Straight up along the facing, level with the front foot (or with the COM when it
+            // stayed behind the front foot's centre: the new polygon then holds it); sideways
+            // where it is, but at least `stance_width` and at most twice that beside the front
+            // foot (a swing across the body overshot).
+            let across = (rear_centre - front_centre).dot(right);
+            let side = across.signum();
+            let width = across.abs().clamp(p.stance_width, 2.0 * p.stance_width);
+            // Beside the front foot; how far back is decided during the swing (`landing`).
+            let land = front_centre + right * side * width;
             self.closing = Some((rear, front_centre, land));
         }
-        let Some((rear, front_centre, land)) = self.closing else {
+        let Some((rear, _, land)) = self.closing else {
             return Ok(());
         };
-        // Lift once the COM is over the front foot's sole.
+        // Lift once the COM is over (or within `close_reach` of) the front foot's sole.
         let front = &self.legs[1 - rear];
         let over = s
             .foot_supports
             .get(front.foot_index)
-            .is_some_and(|p| p.signed_distance(Vec2::new(s.com.x, s.com.z)) > 0.01);
-        let _ = front_centre;
-        if over {
+            .is_some_and(|f| f.signed_distance(Vec2::new(s.com.x, s.com.z)) > -p.close_reach);
+        if over && slow {
             self.start_swing(ctx, rear, Vec2::ZERO)?;
             if let Some(sw) = &mut self.swing {
                 sw.closing = Some(land);
@@ -352,8 +430,22 @@ impl SteppingController {
             // Not a recovery step: it does not count against `max_steps`.
             self.steps -= 1;
             self.closing = None;
+            self.closed = true;
         }
         Ok(())
+    }
+
+    /// The centre of a leg's sole (world XZ), whether or not the foot touches the ground.
+    fn sole_centre(&self, ctx: &ControlContext, leg: usize) -> Vec2 {
+        let c = ctx.character();
+        let l = self.legs[leg];
+        let pose = ctx.state().body_poses[l.foot];
+        let sole = &c.foot_soles[l.foot_index];
+        if sole.is_empty() {
+            return Vec2::new(pose.position.x, pose.position.z);
+        }
+        let mean = sole.iter().map(|&v| pose.transform_point(v)).sum::<Vec3>() / sole.len() as f32;
+        Vec2::new(mean.x, mean.z)
     }
 
     /// Whether a foot is in the air now.
@@ -450,24 +542,24 @@ impl SteppingController {
         };
         let (h, k, a) = (at(l.joints[0])?, at(l.joints[1])?, at(l.joints[2])?);
         let (thigh, shin) = (c.joint_parts[l.joints[1]].0, c.joint_parts[l.joints[2]].0);
-        let ground = s
-            .foot_supports
-            .get(l.foot_index)
-            .map_or(0.0, |p| p.ground_height);
-        let sole = s
-            .foot_supports
-            .get(l.foot_index)
-            .and_then(|f| f.centre())
-            .unwrap_or(Vec2::new(a.x, a.z));
+        let ground = s.support.ground_height;
+        // The foot is carried flat (its sole parallel to the ground, its yaw kept) rather than
+        // as it left the ground: a rear foot leaves on its toe, and carried so it landed on
+        // its toe and slid. The sole's centre and the ankle's height follow from the flat foot.
+        let ankle_on_foot = ctx.joint(l.joints[2])?.local_frame_b.position;
+        let lifted = s.body_poses[l.foot].rotation;
+        let (flat, sole_from_ankle) =
+            flat_foot(&c.foot_soles[l.foot_index], ankle_on_foot, lifted);
         self.swing = Some(Swing {
             leg,
             direction_xz,
+            wanted: [None; 2],
             start: s.time,
             from: a,
-            foot_rotation: s.body_poses[l.foot].rotation,
-            sole_offset: sole - Vec2::new(a.x, a.z),
+            foot_rotation: flat,
+            sole_offset: Vec2::new(sole_from_ankle.x, sole_from_ankle.z),
             closing: None,
-            ankle_height: a.y - ground,
+            ankle_height: (-sole_from_ankle.y).max(0.02),
             thigh: (s.body_poses[thigh].rotation, (k - h).normalize_or_zero()),
             shin: (s.body_poses[shin].rotation, (a - k).normalize_or_zero()),
         });
@@ -481,9 +573,6 @@ impl SteppingController {
 
     /// Where the swing foot's sole centre should land (world XZ).
     fn landing(&self, ctx: &ControlContext, swing: &Swing, remaining: f32) -> Option<Vec2> {
-        if swing.closing.is_some() {
-            return swing.closing;
-        }
         let s = ctx.state();
         let p = &self.params;
         let stance = self
@@ -491,10 +580,24 @@ impl SteppingController {
             .iter()
             .enumerate()
             .find(|(i, l)| *i != swing.leg && s.feet_on_ground.get(l.foot_index) == Some(&true))
-            .map(|(_, l)| l)?;
-        let stance_centre = s.foot_supports.get(stance.foot_index)?.centre()?;
+            .map(|(_, l)| l);
+        let stance_centre = stance
+            .and_then(|l| s.foot_supports.get(l.foot_index))
+            .and_then(|f| f.centre());
         let cp = s.capture_point;
         let run = (s.omega * remaining.max(0.0)).exp();
+        if let Some(base) = swing.closing {
+            // A closing step lands beside the front foot (`base`), level along the facing
+            // with where the capture point will be at touchdown (the COM, behind the front
+            // foot, falls back while the rear foot swings: landed level with the COM, the
+            // foot was passed), at most `close_back` behind.
+            let facing = ctx.character().facing();
+            let forward = Vec2::new(facing.x, facing.z);
+            let predicted = stance_centre.map_or(cp, |c| c + (cp - c) * run);
+            let along = (predicted - base).dot(forward).clamp(-p.close_back, 0.0);
+            return Some(base + forward * along);
+        }
+        let stance_centre = stance_centre?;
         let predicted = stance_centre + (cp - stance_centre) * run;
         // Past the capture point along the push, not along the line from the stance foot:
         // that made long diagonal steps whose polygon was a thin slanted strip.
@@ -523,7 +626,7 @@ impl SteppingController {
         Some(target)
     }
 
-    fn drive_swing(&mut self, ctx: &mut ControlContext) -> Result<(), ControllerError> {
+    fn drive_swing(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
         let Some(sw) = self.swing else {
             return Ok(());
         };
@@ -540,14 +643,22 @@ impl SteppingController {
             return Ok(());
         };
         let from_xz = Vec2::new(sw.from.x, sw.from.z);
-        let smooth = tau * tau * (3.0 - 2.0 * tau);
+        let smoothstep = |x: f32| {
+            let x = x.clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        };
+        // The foot first comes up (a loaded foot dragged along the ground when it was asked
+        // to lift and travel at once: the lift was a sine, slow at the start), travels once
+        // it is up, and comes down over the last `lower` of the swing.
+        let (lift, lower) = (0.25, 0.35);
+        let travel = smoothstep((tau - 0.5 * lift) / (1.0 - 0.5 * lift - lower));
         // The ankle goes where it puts the sole's centre on the target.
         let dest = target - sw.sole_offset;
-        let xz = from_xz + (dest - from_xz) * smooth;
-        // Lift as a sine, and press a little below the ground at the end so it lands.
+        let xz = from_xz + (dest - from_xz) * travel;
+        // Up, level, down; pressed a little below the ground at the end so that it lands.
         let ground = sw.from.y - sw.ankle_height;
-        let y = ground + sw.ankle_height + p.clearance * (std::f32::consts::PI * tau).sin()
-            - 0.02 * tau * tau;
+        let height = p.clearance * smoothstep(tau / lift).min(smoothstep((1.0 - tau) / lower));
+        let y = ground + sw.ankle_height + height - 0.02 * tau * tau;
         let ankle_goal = Vec3::new(xz.x, y, xz.y);
         // Two-link IK: knee in the plane of the leg and the facing, bent forwards.
         let hip = anchor(ctx.world(), c.joints[l.joints[0]])
@@ -577,30 +688,48 @@ impl SteppingController {
         // leg below it, inertia from its mass and lever arm) plus gravity compensation. An
         // implicit drive sees only the next body's inertia, and the solver caps its
         // stiffness on that: far too soft for a whole leg. Their implicit drives only damp.
+        let at = |j: usize| {
+            anchor(ctx.world(), c.joints[j])
+                .ok_or_else(|| ControllerError::MissingEntity(format!("joint {j}")))
+        };
+        let (knee_now, ankle_now) = (at(l.joints[1])?, at(l.joints[2])?);
+        let _ = pelvis;
+        // (joint, child part, pivot, bone now, bone wanted)
         let world_pd = [
-            (l.joints[0], thigh, pelvis, thigh_rotation),
-            (l.joints[1], shin, thigh, shin_rotation),
+            (l.joints[0], thigh, hip, knee_now - hip, knee - hip),
+            (l.joints[1], shin, knee_now, ankle_now - knee_now, ankle - knee),
         ];
-        for (j, child, parent, wanted) in world_pd {
+        for (k_pd, (j, child, pivot, bone_now, bone_wanted)) in world_pd.into_iter().enumerate() {
             let sub = &c.child_subtree[j];
             let m: f32 = sub.iter().map(|&k| c.part_masses[k]).sum();
-            let pivot = anchor(ctx.world(), c.joints[j])
-                .ok_or_else(|| ControllerError::MissingEntity(format!("joint {j}")))?;
             let com = sub
                 .iter()
                 .map(|&k| s.body_coms[k] * c.part_masses[k])
                 .sum::<Vec3>()
                 / m.max(1e-6);
             let inertia = m * (com - pivot).length_squared().max(0.02 * 0.02);
-            let mut error = wanted * s.body_poses[child].rotation.conjugate();
-            if error.w < 0.0 {
-                error = -error;
+            // Only the swing across the bone is driven (as the protective fall does for the
+            // arms): `inertia` is the swing inertia, and driving the spin about the bone with
+            // it asked for many times the hip's strength.
+            let (bone_now, bone_wanted) = (bone_now.normalize_or_zero(), bone_wanted.normalize_or_zero());
+            let error = arc(bone_now, bone_wanted).to_scaled_axis();
+            // The target moves: damp towards its own angular velocity (the finite difference
+            // of the wanted bone direction), not towards rest, which fought the swing itself.
+            let wanted_rate = match sw.wanted[k_pd] {
+                Some(prev) if dt > 0.0 => {
+                    (arc(prev, bone_wanted).to_scaled_axis() / dt).clamp_length_max(p.max_swing_rate)
+                }
+                _ => Vec3::ZERO,
+            };
+            if let Some(sw) = &mut self.swing {
+                sw.wanted[k_pd] = Some(bone_wanted);
             }
-            let rate = s.body_velocities[child].angular - s.body_velocities[parent].angular;
+            let spin = s.body_velocities[child].angular;
+            let rate = spin - bone_now * spin.dot(bone_now);
             let hold = -(com - pivot).cross(gravity * m);
-            let torque = inertia * (omega * omega * error.to_scaled_axis() - 2.0 * omega * rate)
-                + hold;
+            let torque = inertia * (omega * omega * error + 2.0 * omega * (wanted_rate - rate)) + hold;
             let cap = human_torque_cap(&c.part_names[child]);
+            if std::env::var("DBG_TQ").is_ok() { eprintln!("    j {j} torque {:.0} err {:.3} rate {:.2} inertia {:.3} hold {:.0}", torque.length(), error.length(), rate.length(), inertia, hold.length()); }
             ctx.add_joint_torque(j, torque.clamp_length_max(cap))?;
             let damper = OrientationDrive {
                 target: Quat::IDENTITY,
@@ -622,19 +751,23 @@ impl SteppingController {
                 .get::<&Joint>(c.joints[j])
                 .map(|j| (j.local_frame_a.rotation, j.local_frame_b.rotation))
                 .map_err(|_| ControllerError::MissingEntity(format!("joint {j}")))?;
-            let qa = shin_rotation * joint.0;
+            // Relative to the shin as it is, not as it is wanted: the foot is held flat in the
+            // world even while the shin lags its target.
+            let qa = s.body_poses[shin].rotation * joint.0;
             let qb = sw.foot_rotation * joint.1;
             let mut target = (qa.conjugate() * qb).normalize();
             if target.w < 0.0 {
                 target = -target;
             }
-            let stiffness = p.balance.min_stiffness * 3.0;
+            // A frequency spring: the foot is light, and the solver sizes the drive on its
+            // own inertia, which is the right one here (a soft absolute stiffness let the
+            // foot land 10 degrees off flat, on an edge).
             let drive = OrientationDrive {
                 target,
                 target_angular_velocity: Vec3::ZERO,
-                spring: Spring::Stiffness {
-                    stiffness,
-                    damping: p.balance.ankle_damping,
+                spring: Spring::Frequency {
+                    hertz: p.foot_hertz,
+                    damping_ratio: 1.0,
                 },
                 max_torque: human_torque_cap(&c.part_names[l.foot]),
             };
@@ -705,6 +838,8 @@ impl Controller for SteppingController {
         self.given_up = false;
         self.last_leg = None;
         self.closing = None;
+        self.recovery_direction = None;
+        self.closed = false;
         self.settled_since = ctx.state().time;
         Ok(())
     }
@@ -734,13 +869,17 @@ impl Controller for SteppingController {
         // After a touchdown the new foot's contact patch and the capture point take a few
         // frames to settle: no new step decided before then.
         let settling = self.steps > 0 && s.time - self.settled_since < self.params.touchdown_s;
-        if self.swing.is_none() && Self::standing(ctx) && !settling {
+        // The closing step may begin with the rear foot already unloaded (off the ground).
+        let grounded = s.non_foot_contacts.is_empty() && s.feet_on_ground.iter().any(|&f| f);
+        if self.swing.is_none() && grounded && !settling {
             match Self::excursion(ctx) {
-                Some((e, dir)) if e > self.params.restep_margin => {
+                Some((e, dir)) if e > self.params.restep_margin && Self::standing(ctx) => {
                     self.closing = None;
                     if self.steps >= self.params.max_steps {
                         self.given_up = true;
                     } else if let Some(leg) = self.next_leg(ctx, dir) {
+                        self.recovery_direction.get_or_insert(dir);
+                        self.closed = false;
                         self.start_swing(ctx, leg, dir)?;
                     }
                 }
@@ -753,7 +892,7 @@ impl Controller for SteppingController {
         let centre = self.closing.map(|(_, c, _)| c);
         self.balance.step_on(ctx, dt, lifted, centre)?;
         if self.swing.is_some() {
-            self.drive_swing(ctx)
+            self.drive_swing(ctx, dt)
         } else {
             self.hold_upright(ctx, None)
         }
@@ -771,6 +910,8 @@ impl Controller for SteppingController {
         self.given_up = false;
         self.last_leg = None;
         self.closing = None;
+        self.recovery_direction = None;
+        self.closed = false;
     }
 
     fn clone_box(&self) -> Option<Box<dyn Controller>> {
