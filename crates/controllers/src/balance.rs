@@ -247,7 +247,7 @@ impl Controller for BalanceController {
     }
 
     fn step(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
-        self.step_on(ctx, dt, None, None)
+        self.step_on(ctx, dt, None, None, false)
     }
 
     fn deactivate(&mut self, ctx: &mut ControlContext) {
@@ -272,12 +272,19 @@ impl BalanceController {
     /// stepping controller's swing foot — whose ankle gets no torque even while its toe
     /// still touches; `centre` (world XZ) replaces the support polygon's centre as where
     /// the COM is brought.
+    ///
+    /// `shares_by_com`: each foot's share of the weight by the lever rule of the COM's
+    /// projection between the feet (where the weight is) instead of the commanded COP's
+    /// (where it should go). In a long split stance after a step the COP's rule gave the rear
+    /// foot the whole weight's moment while it carried a third of it: the torque the ground
+    /// could not react turned the body backwards.
     pub(crate) fn step_on(
         &mut self,
         ctx: &mut ControlContext,
         _dt: f32,
         lifted: Option<usize>,
         centre: Option<Vec2>,
+        shares_by_com: bool,
     ) -> Result<(), ControllerError> {
         let p = self.params.clone();
         let s = ctx.state();
@@ -329,8 +336,9 @@ impl BalanceController {
         let shares: Vec<f32> = if feet.len() == 2 {
             let (c0, c1) = (feet[0].2, feet[1].2);
             let axis = c1 - c0;
+            let at = if shares_by_com { com } else { cop };
             let t = if axis.length_squared() > 1e-8 {
-                ((cop - c0).dot(axis) / axis.length_squared()).clamp(0.0, 1.0)
+                ((at - c0).dot(axis) / axis.length_squared()).clamp(0.0, 1.0)
             } else {
                 0.5
             };

@@ -54,6 +54,18 @@ pub struct SteppingParams {
     /// Sideways, the swing foot's sole centre lands this far outside the predicted capture
     /// point, on the swing side (m).
     pub lateral_margin: f32,
+    /// After a recovery step's touchdown, the rear leg's hip and knee posture drives are
+    /// scaled by this (1: as balance holds them).
+    pub trail_stiffness_scale: f32,
+    /// Whether further recovery steps alternate feet (`true`) or go to the foot on the side
+    /// the capture point leaves towards (`false`).
+    pub alternate: bool,
+    /// The inner ankle strategy shares the weight between the feet by the COM's position
+    /// (`true`) or by the commanded centre of pressure's (`false`, as balance does).
+    pub shares_by_com: bool,
+    /// After a recovery step, hold the COM where it came to rest (`true`) rather than bring
+    /// it to the new polygon's centre.
+    pub hold_where_caught: bool,
     /// Most steps of one recovery.
     pub max_steps: u32,
     /// After a touchdown, another step is taken only when the capture point is this far
@@ -106,11 +118,15 @@ impl Default for SteppingParams {
             max_step: 0.75,
             min_width: 0.12,
             beyond: 0.05,
-            lateral_margin: 0.03,
+            lateral_margin: 0.07,
+            trail_stiffness_scale: 1.0,
+            alternate: false,
+            shares_by_com: true,
+            hold_where_caught: true,
             max_steps: 3,
             restep_margin: 0.06,
             touchdown_s: 0.1,
-            closing_distance: 0.3,
+            closing_distance: 5.0,
             close_speed: 0.3,
             close_back: 0.12,
             close_reach: 0.04,
@@ -146,6 +162,7 @@ impl SteppingParams {
             ("clearance", self.clearance),
             ("min_width", self.min_width),
             ("lateral_margin", self.lateral_margin),
+            ("trail_stiffness_scale", self.trail_stiffness_scale),
             ("restep_margin", self.restep_margin),
             ("closing_distance", self.closing_distance),
             ("touchdown_s", self.touchdown_s),
@@ -206,9 +223,6 @@ struct Swing {
     ankle_height: f32,
     /// The wanted bone directions (world) of thigh and shin last frame (for their rate).
     wanted: [Option<Vec3>; 2],
-    /// The world rotations of thigh and shin at lift-off, and their bone directions.
-    thigh: (Quat, Vec3),
-    shin: (Quat, Vec3),
 }
 
 /// Steps towards the capture point; see the module documentation.
@@ -243,6 +257,8 @@ pub struct SteppingController {
     recovery_direction: Option<Vec2>,
     /// Whether the closing step has been taken (one per recovery).
     closed: bool,
+    /// Where the COM came to rest after a recovery step (world XZ): held there.
+    hold_point: Option<Vec2>,
 }
 
 /// World position of a joint's anchor on its parent body.
@@ -316,6 +332,7 @@ impl SteppingController {
             closing: None,
             recovery_direction: None,
             closed: false,
+            hold_point: None,
         })
     }
 
@@ -502,8 +519,11 @@ impl SteppingController {
     /// The leg to swing next: the first step by [`Self::choose_leg`], then the feet in turn
     /// (the trailing foot steps past the one that just landed).
     fn next_leg(&self, ctx: &ControlContext, dir: Vec2) -> Option<usize> {
+        // The feet in turn (the trailing foot steps past the one that just landed) unless
+        // the capture point leaves sideways past the foot that landed: then that foot steps
+        // out again (the other would have to cross over).
         match self.last_leg {
-            Some(last) if self.legs.len() == 2 => Some(1 - last),
+            Some(last) if self.legs.len() == 2 && self.params.alternate => Some(1 - last),
             _ => self.choose_leg(ctx, dir),
         }
     }
@@ -540,9 +560,7 @@ impl SteppingController {
             anchor(ctx.world(), c.joints[j])
                 .ok_or_else(|| ControllerError::MissingEntity(format!("joint {j}")))
         };
-        let (h, k, a) = (at(l.joints[0])?, at(l.joints[1])?, at(l.joints[2])?);
-        let (thigh, shin) = (c.joint_parts[l.joints[1]].0, c.joint_parts[l.joints[2]].0);
-        let ground = s.support.ground_height;
+        let a = at(l.joints[2])?;
         // The foot is carried flat (its sole parallel to the ground, its yaw kept) rather than
         // as it left the ground: a rear foot leaves on its toe, and carried so it landed on
         // its toe and slid. The sole's centre and the ankle's height follow from the flat foot.
@@ -560,14 +578,9 @@ impl SteppingController {
             sole_offset: Vec2::new(sole_from_ankle.x, sole_from_ankle.z),
             closing: None,
             ankle_height: (-sole_from_ankle.y).max(0.02),
-            thigh: (s.body_poses[thigh].rotation, (k - h).normalize_or_zero()),
-            shin: (s.body_poses[shin].rotation, (a - k).normalize_or_zero()),
         });
         self.steps += 1;
         self.last_leg = Some(leg);
-        if std::env::var("DBG_LEG").is_ok() {
-            eprintln!("  t {:.2} swing leg {leg} ({}) steps {}", s.time, c.part_names[l.foot], self.steps);
-        }
         Ok(())
     }
 
@@ -656,6 +669,8 @@ impl SteppingController {
         let dest = target - sw.sole_offset;
         let xz = from_xz + (dest - from_xz) * travel;
         // Up, level, down; pressed a little below the ground at the end so that it lands.
+        // Measured from the ankle's height at lift-off (from the ground under the flat foot
+        // the swing rose a little less and recovered less: measured, forward 30 N s).
         let ground = sw.from.y - sw.ankle_height;
         let height = p.clearance * smoothstep(tau / lift).min(smoothstep((1.0 - tau) / lower));
         let y = ground + sw.ankle_height + height - 0.02 * tau * tau;
@@ -673,13 +688,6 @@ impl SteppingController {
         let height = (l1 * l1 - a * a).max(0.0).sqrt();
         let knee = hip + u * a + w * height;
         let ankle = hip + u * dist;
-        if std::env::var("DBG_STEP").is_ok() {
-            let real_ankle = anchor(ctx.world(), c.joints[l.joints[2]]).unwrap();
-            let real_knee = anchor(ctx.world(), c.joints[l.joints[1]]).unwrap();
-            eprintln!("  tau {tau:.2} goal {ankle_goal:.3} ankle {real_ankle:.3} knee goal {knee:.3} knee {real_knee:.3} hip {hip:.3} target {target:.3}");
-        }
-        let thigh_rotation = arc(sw.thigh.1, knee - hip) * sw.thigh.0;
-        let shin_rotation = arc(sw.shin.1, ankle - knee) * sw.shin.0;
         let pelvis = c.joint_parts[l.joints[0]].0;
         let omega = std::f32::consts::TAU * p.swing_hertz;
         let gravity = ctx.physics().settings.gravity;
@@ -729,7 +737,6 @@ impl SteppingController {
             let hold = -(com - pivot).cross(gravity * m);
             let torque = inertia * (omega * omega * error + 2.0 * omega * (wanted_rate - rate)) + hold;
             let cap = human_torque_cap(&c.part_names[child]);
-            if std::env::var("DBG_TQ").is_ok() { eprintln!("    j {j} torque {:.0} err {:.3} rate {:.2} inertia {:.3} hold {:.0}", torque.length(), error.length(), rate.length(), inertia, hold.length()); }
             ctx.add_joint_torque(j, torque.clamp_length_max(cap))?;
             let damper = OrientationDrive {
                 target: Quat::IDENTITY,
@@ -840,6 +847,7 @@ impl Controller for SteppingController {
         self.closing = None;
         self.recovery_direction = None;
         self.closed = false;
+        self.hold_point = None;
         self.settled_since = ctx.state().time;
         Ok(())
     }
@@ -864,6 +872,24 @@ impl Controller for SteppingController {
                 self.settled_since = s.time;
                 self.balance.deactivate(ctx);
                 self.balance.activate(ctx)?;
+                // After a recovery step the rear leg trails: its hip and knee are held softer,
+                // so that the COM can travel on over the front foot instead of being held
+                // back by the closed chain of the two legs.
+                if sw.closing.is_none() && self.params.trail_stiffness_scale < 1.0 {
+                    let rear = self.legs[1 - sw.leg.min(1)];
+                    for j in [rear.joints[0], rear.joints[1]] {
+                        if let Some(mut d) = ctx.joint(j)?.orientation_drive {
+                            if let Spring::Stiffness { stiffness, damping } = d.spring {
+                                let k = self.params.trail_stiffness_scale;
+                                d.spring = Spring::Stiffness {
+                                    stiffness: stiffness * k,
+                                    damping: damping * k.sqrt(),
+                                };
+                            }
+                            ctx.set_orientation_drive(j, Some(d))?;
+                        }
+                    }
+                }
             }
         }
         // After a touchdown the new foot's contact patch and the capture point take a few
@@ -889,8 +915,19 @@ impl Controller for SteppingController {
         }
         // Posture and the stance ankle's strategy; the swing leg's targets override.
         let lifted = self.swing.map(|sw| self.legs[sw.leg].foot_index);
-        let centre = self.closing.map(|(_, c, _)| c);
-        self.balance.step_on(ctx, dt, lifted, centre)?;
+        // After a recovery step the COM is held where it came to rest rather than brought to
+        // the polygon's centre: the polygon of a long step is a thin slanted band, and on its
+        // way to the centre the COM left it sideways.
+        if self.steps > 0 && self.swing.is_none() && self.params.hold_where_caught {
+            if self.hold_point.is_none() && s.com_velocity.length() < self.params.close_speed {
+                self.hold_point = Some(Vec2::new(s.com.x, s.com.z));
+            }
+        } else {
+            self.hold_point = None;
+        }
+        let centre = self.hold_point.or(self.closing.map(|(_, c, _)| c));
+        self.balance
+            .step_on(ctx, dt, lifted, centre, self.params.shares_by_com)?;
         if self.swing.is_some() {
             self.drive_swing(ctx, dt)
         } else {
@@ -912,6 +949,7 @@ impl Controller for SteppingController {
         self.closing = None;
         self.recovery_direction = None;
         self.closed = false;
+        self.hold_point = None;
     }
 
     fn clone_box(&self) -> Option<Box<dyn Controller>> {
