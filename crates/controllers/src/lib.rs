@@ -44,8 +44,8 @@ pub use ragdoll::RagdollController;
 pub use registry::{ControllerRegistry, ModelContext};
 pub use scene::SceneFile;
 pub use sim::{FrameTiming, Push, SimEvent, Simulation, SimulationSnapshot, character_settings};
-pub use stepping::{SteppingController, SteppingParams};
 pub use state::{CharacterState, JointState, SupportPolygon};
+pub use stepping::{SteppingController, SteppingParams};
 pub use supervisor::{
     Bid, BiddingRound, RoundReason, Supervisor, SupervisorConfig, Timeline, run_supervisors,
 };

@@ -1,33 +1,55 @@
-//! The stepping controller: when the capture point leaves the support polygon, it steps
-//! towards it (up to `max_steps` steps), then stands on the new stance until the balance
-//! controller can take the body back.
+//! The stepping controller: this module owns [`SteppingController`] and [`SteppingParams`].
+//! When the capture point leaves the support polygon it steps towards it (up to `max_steps`
+//! steps), holds the new stance still, and succeeds, so that the balance controller takes
+//! the body back.
 //!
-//! - **Where to step**: the capture point of the linear inverted pendulum over the stance
-//!   foot `p` runs away as `p + (c - p) e^(omega t)`; the swing foot is aimed at where it
-//!   will be at touchdown, `beyond` further along the same line (at or beyond the capture
-//!   point, so that the new polygon contains it with room), at most `max_step` from the
-//!   stance foot and at least `min_width` beside it (the feet never cross).
-//! - **Which foot**: the one on the side the body is going (its offset from the polygon's
-//!   centre has the larger component along the excursion); for a push straight ahead, the
-//!   left.
-//! - **Swing**: the ankle follows a straight line to the target with a sine-shaped lift of
-//!   `clearance`, over `swing_s`; the swing leg's hip and knee targets come from a two-link
-//!   inverse kinematics of the thigh and shin lengths (the knee bends forward), the foot is
-//!   kept level. The swing leg's drives are mass-independent springs of `swing_hertz`; the
-//!   stance leg and the trunk keep the balance controller's posture, and the stance ankle
-//!   its ankle strategy (an inner [`BalanceController`]).
-//! - **Touchdown** (the swing foot loaded after half the swing): the inner balance
-//!   controller is activated again on the new stance (it records the posture and runs the
-//!   ankle strategy on both feet). If the capture point is still outside, the other foot
-//!   steps next.
-//! - **Bid**: goal `Stand`, feet on the ground and nothing else, pelvis below
-//!   `max_tilt_deg`, capture point outside the polygon but within `max_step` of a foot:
-//!   0.9; inside: 0.3 (it can also just stand, so the body is not dropped while the balance
-//!   controller cools down after its failure).
+//! - **Bid**: goal `Stand`, both feet on the ground and nothing else, pelvis below
+//!   `max_tilt_deg`, capture point outside the polygon and within `max_step + beyond` of a
+//!   foot: 0.9 (above the protective fall's 0.6). With the capture point inside it bids 0.3
+//!   only while it already holds the body (after its recovery, until balance, cooling down
+//!   after the failure that handed the body over, can take it back), and 0 on a body it does
+//!   not hold: it never bids on a quiet stance. Rounds are held only when the active
+//!   controller fails, so stepping takes over when balance fails (its capture-point test).
+//! - **Where to step** (world XZ): the capture point of the linear inverted pendulum over
+//!   the stance foot `p` runs away as `p + (c - p) e^(omega t)`; the swing foot's sole centre
+//!   is aimed, every frame, at where it will be at touchdown, `beyond` past it along the
+//!   direction the capture point left the polygon in, sideways `lateral_margin` outside it
+//!   on the swing side (the body falls towards the swing side while on one foot) and at
+//!   least `min_width` beside the stance foot, at most `max_step` from the stance foot.
+//! - **Which foot**: the loaded foot farthest along the excursion (for a push straight
+//!   ahead, the right one by a tie-break); with `alternate` off, later steps again go to the
+//!   foot on the side the capture point leaves towards.
+//! - **Swing** (`swing_s`): the foot comes up first (`clearance`), travels, and comes down
+//!   over the last third; the hip and knee targets come from a two-link inverse kinematics
+//!   (the knee bends forwards). Hip and knee get explicit world-frame PD torques across
+//!   their joints on the swing across each bone (inertia of the leg below the joint,
+//!   gravity compensation, damping towards the target's own rate), capped at human
+//!   strength: implicit drives see only the next body's inertia and the solver caps them far
+//!   below what swings a leg. The foot is carried flat (its sole turned parallel to the
+//!   ground at lift-off, yaw kept) by a frequency drive of `foot_hertz`. The stance ankle
+//!   runs the ankle strategy of an inner [`BalanceController`] (the swing foot excluded,
+//!   weight shared by the COM), and the stance hip holds the pelvis upright in the world
+//!   (`trunk_hertz`, the torque reacted on the stance thigh: SIMBICON's stance-hip trick).
+//! - **Touchdown** (the swing foot loaded late in the swing, or near its target): the inner
+//!   balance controller is activated again on the new stance (posture recorded, ankle
+//!   strategy on both feet). The COM is then held where it comes to rest
+//!   (`hold_where_caught`) rather than brought to the new polygon's centre: a long step's
+//!   polygon is a thin slanted band that the COM left sideways on its way to the centre.
+//!   Another step is taken when the capture point leaves the new polygon by more than
+//!   `restep_margin`.
+//! - **Closing step** (feet farther apart than `closing_distance`, off by default: measured
+//!   worse): once the COM is slow and the capture point inside, the rear foot steps up
+//!   beside the front one, level with the predicted capture point.
 //! - **Fails** on a body other than a foot touching the ground, the pelvis past
 //!   `fail_tilt_deg`, a swing that finds no ground within `2 swing_s`, or a capture point
-//!   still outside after `max_steps` steps. **Succeeds** after `min_hold_s` with both feet
-//!   down, the capture point inside and the COM slower than `settle_speed`.
+//!   still outside after `max_steps` steps: the supervisor hands over (the protective fall).
+//!   **Succeeds** after `min_hold_s` with both feet down, no swing, the capture point inside
+//!   and the COM slower than `settle_speed`.
+//! - **Deactivate** resets every drive of the character (its own and the inner balance's).
+//!
+//! Measured (the push test, 0.2 s at the pelvis, after 2 s of settling): see the branch's
+//! report; forward pushes just past the ankle-only bound are recovered, most directions are
+//! not improved yet.
 
 use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{Joint, OrientationDrive, Pose, Spring};
@@ -43,13 +65,13 @@ use crate::error::ControllerError;
 pub struct SteppingParams {
     /// Duration of a swing (s).
     pub swing_s: f32,
-    /// Lift of the swing foot at mid-swing (m).
+    /// Lift of the swing foot's ankle over the middle of the swing (m).
     pub clearance: f32,
     /// Longest step: target distance from the stance foot's centre (m).
     pub max_step: f32,
     /// Narrowest stance: the target stays this far beside the stance foot (m).
     pub min_width: f32,
-    /// How far beyond the predicted capture point the foot is put (m).
+    /// How far past the predicted capture point, along the push, the sole's centre lands (m).
     pub beyond: f32,
     /// Sideways, the swing foot's sole centre lands this far outside the predicted capture
     /// point, on the swing side (m).
@@ -74,7 +96,9 @@ pub struct SteppingParams {
     /// After a touchdown, the next step is decided no sooner than this (s).
     pub touchdown_s: f32,
     /// After the recovery steps, feet farther apart than this (m) are brought together by a
-    /// closing step of the rear foot beside the front one.
+    /// closing step of the rear foot beside the front one. The default, 5 m, never closes:
+    /// with 0.3 m no forward push between 30 and 50 N s was recovered (the rear foot's swing
+    /// set the COM moving again), without it 30 N s is.
     pub closing_distance: f32,
     /// The COM must be slower than this (m/s) for the closing step to begin shifting it over
     /// the front foot, and again for the rear foot to lift.
@@ -87,7 +111,7 @@ pub struct SteppingParams {
     pub close_reach: f32,
     /// Stance width of a closing step: the rear foot lands this far beside the front (m).
     pub stance_width: f32,
-    /// Natural frequency of the swing leg's drives (Hz).
+    /// Natural frequency of the swing leg's explicit hip and knee PD (Hz).
     pub swing_hertz: f32,
     /// Natural frequency of the swing foot's drive that keeps its sole flat (Hz).
     pub foot_hertz: f32,
@@ -95,8 +119,9 @@ pub struct SteppingParams {
     /// (rad/s): the target is recomputed each frame from the running capture point, and
     /// its finite difference can jump.
     pub max_swing_rate: f32,
-    /// Natural frequency of the pelvis's hold upright during a swing (Hz): the stance hip
-    /// turns the pelvis back to its orientation at lift-off, about the body above it.
+    /// Natural frequency of the pelvis's hold upright (Hz): a PD torque on the pelvis about
+    /// the body above the hips, reacted on the stance thighs. 1.5 let the pelvis pitch 12-20
+    /// degrees during a forward step; 5 holds it within a few.
     pub trunk_hertz: f32,
     /// Largest pelvis tilt to bid (degrees).
     pub max_tilt_deg: f32,
@@ -111,6 +136,10 @@ pub struct SteppingParams {
 }
 
 impl Default for SteppingParams {
+    /// The defaults, chosen by forward pushes of 30-50 N s (scans of `lateral_margin`
+    /// 0.0-0.09, `beyond` 0.0-0.15, `close_speed`, `restep_margin`, the closing step on and
+    /// off): the only setting found that recovers a push past the ankle-only bound (forward
+    /// 30 N s) is this one; `lateral_margin` 0.06 or 0.08 recovers none.
     fn default() -> Self {
         SteppingParams {
             swing_s: 0.3,
@@ -259,6 +288,8 @@ pub struct SteppingController {
     closed: bool,
     /// Where the COM came to rest after a recovery step (world XZ): held there.
     hold_point: Option<Vec2>,
+    /// Whether it holds the body (between `activate` and `deactivate`).
+    holding: bool,
 }
 
 /// World position of a joint's anchor on its parent body.
@@ -333,6 +364,7 @@ impl SteppingController {
             recovery_direction: None,
             closed: false,
             hold_point: None,
+            holding: false,
         })
     }
 
@@ -368,7 +400,12 @@ impl SteppingController {
             return Ok(());
         }
         let upper: Vec<usize> = (0..c.bodies.len())
-            .filter(|k| !self.legs.iter().any(|l| c.child_subtree[l.joints[0]].contains(k)))
+            .filter(|k| {
+                !self
+                    .legs
+                    .iter()
+                    .any(|l| c.child_subtree[l.joints[0]].contains(k))
+            })
             .collect();
         let m: f32 = upper.iter().map(|&k| c.part_masses[k]).sum();
         let com = upper
@@ -566,8 +603,7 @@ impl SteppingController {
         // its toe and slid. The sole's centre and the ankle's height follow from the flat foot.
         let ankle_on_foot = ctx.joint(l.joints[2])?.local_frame_b.position;
         let lifted = s.body_poses[l.foot].rotation;
-        let (flat, sole_from_ankle) =
-            flat_foot(&c.foot_soles[l.foot_index], ankle_on_foot, lifted);
+        let (flat, sole_from_ankle) = flat_foot(&c.foot_soles[l.foot_index], ankle_on_foot, lifted);
         self.swing = Some(Swing {
             leg,
             direction_xz,
@@ -705,7 +741,13 @@ impl SteppingController {
         // (joint, child part, pivot, bone now, bone wanted)
         let world_pd = [
             (l.joints[0], thigh, hip, knee_now - hip, knee - hip),
-            (l.joints[1], shin, knee_now, ankle_now - knee_now, ankle - knee),
+            (
+                l.joints[1],
+                shin,
+                knee_now,
+                ankle_now - knee_now,
+                ankle - knee,
+            ),
         ];
         for (k_pd, (j, child, pivot, bone_now, bone_wanted)) in world_pd.into_iter().enumerate() {
             let sub = &c.child_subtree[j];
@@ -719,14 +761,16 @@ impl SteppingController {
             // Only the swing across the bone is driven (as the protective fall does for the
             // arms): `inertia` is the swing inertia, and driving the spin about the bone with
             // it asked for many times the hip's strength.
-            let (bone_now, bone_wanted) = (bone_now.normalize_or_zero(), bone_wanted.normalize_or_zero());
+            let (bone_now, bone_wanted) = (
+                bone_now.normalize_or_zero(),
+                bone_wanted.normalize_or_zero(),
+            );
             let error = arc(bone_now, bone_wanted).to_scaled_axis();
             // The target moves: damp towards its own angular velocity (the finite difference
             // of the wanted bone direction), not towards rest, which fought the swing itself.
             let wanted_rate = match sw.wanted[k_pd] {
-                Some(prev) if dt > 0.0 => {
-                    (arc(prev, bone_wanted).to_scaled_axis() / dt).clamp_length_max(p.max_swing_rate)
-                }
+                Some(prev) if dt > 0.0 => (arc(prev, bone_wanted).to_scaled_axis() / dt)
+                    .clamp_length_max(p.max_swing_rate),
                 _ => Vec3::ZERO,
             };
             if let Some(sw) = &mut self.swing {
@@ -735,7 +779,8 @@ impl SteppingController {
             let spin = s.body_velocities[child].angular;
             let rate = spin - bone_now * spin.dot(bone_now);
             let hold = -(com - pivot).cross(gravity * m);
-            let torque = inertia * (omega * omega * error + 2.0 * omega * (wanted_rate - rate)) + hold;
+            let torque =
+                inertia * (omega * omega * error + 2.0 * omega * (wanted_rate - rate)) + hold;
             let cap = human_torque_cap(&c.part_names[child]);
             ctx.add_joint_torque(j, torque.clamp_length_max(cap))?;
             let damper = OrientationDrive {
@@ -806,8 +851,11 @@ impl Controller for SteppingController {
                 });
                 if reach { 0.9 } else { 0.0 }
             }
-            Some(_) => 0.3,
-            None => 0.0,
+            // Inside: only while it holds the body already (after its recovery, until balance,
+            // cooling down after the failure that handed the body over, can take it back),
+            // never on a body it does not hold.
+            Some(_) if self.holding => 0.3,
+            _ => 0.0,
         }
     }
 
@@ -837,6 +885,7 @@ impl Controller for SteppingController {
     }
 
     fn activate(&mut self, ctx: &mut ControlContext) -> Result<(), ControllerError> {
+        self.holding = true;
         self.balance.activate(ctx)?;
         self.legs = Self::find_legs(ctx)?;
         self.swing = None;
@@ -950,6 +999,7 @@ impl Controller for SteppingController {
         self.recovery_direction = None;
         self.closed = false;
         self.hold_point = None;
+        self.holding = false;
     }
 
     fn clone_box(&self) -> Option<Box<dyn Controller>> {

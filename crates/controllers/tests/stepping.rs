@@ -22,9 +22,10 @@ struct Outcome {
     feet_down: bool,
     /// Pelvis tilt at the end (degrees).
     final_tilt_deg: f32,
-    /// Farthest either foot's body travelled along the push, horizontally (m).
+    /// Farthest either foot's body travelled along the push, horizontally, before any fall
+    /// (m).
     foot_travel: f32,
-    /// Highest either foot's body rose above where it stood (m).
+    /// Highest either foot's body rose above where it stood, before any fall (m).
     foot_lift: f32,
     /// Frames in which a foot was off the ground.
     frames_foot_up: usize,
@@ -75,6 +76,9 @@ fn run(controllers: &[&str], direction_deg: f32, impulse_ns: f32, seconds: f32) 
             out.frames_foot_up += 1;
         }
         for (k, &f) in feet.iter().enumerate() {
+            if out.fell_at.is_some() {
+                break;
+            }
             let p = s.body_poses[f].position;
             let moved = glam::Vec2::new(p.x - start[k].x, p.z - start[k].z);
             out.foot_travel = out.foot_travel.max(moved.dot(dir));
@@ -135,9 +139,7 @@ fn stepping_recovers_pushes_past_the_ankle_bound() {
     for &(direction_deg, impulse_ns) in RECOVERED {
         let without = run(&WITHOUT, direction_deg, impulse_ns, 5.0);
         let with = run(&WITH, direction_deg, impulse_ns, 5.0);
-        eprintln!(
-            "{direction_deg} deg {impulse_ns} N s\n  without: {without:?}\n  with: {with:?}"
-        );
+        eprintln!("{direction_deg} deg {impulse_ns} N s\n  without: {without:?}\n  with: {with:?}");
         assert!(!standing(&without), "{direction_deg} deg: {without:?}");
         assert!(with.stepped, "{direction_deg} deg: {with:?}");
         assert!(standing(&with), "{direction_deg} deg: {with:?}");
