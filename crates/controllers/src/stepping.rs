@@ -74,7 +74,8 @@ pub struct SteppingParams {
     /// How far past the predicted capture point, along the push, the sole's centre lands (m).
     pub beyond: f32,
     /// Sideways, the swing foot's sole centre lands this far outside the predicted capture
-    /// point, on the swing side (m).
+    /// point, on the swing side (m): while on one foot the body falls towards the swing
+    /// side; with 0.0-0.07 the COM came to rest outside the new polygon's outer edge.
     pub lateral_margin: f32,
     /// After a recovery step's touchdown, the rear leg's hip and knee posture drives are
     /// scaled by this (1: as balance holds them).
@@ -83,7 +84,9 @@ pub struct SteppingParams {
     /// the capture point leaves towards (`false`).
     pub alternate: bool,
     /// The inner ankle strategy shares the weight between the feet by the COM's position
-    /// (`true`) or by the commanded centre of pressure's (`false`, as balance does).
+    /// (`true`) or by the commanded centre of pressure's (`false`, as balance does). `true`
+    /// keeps a long split stance's rear ankle from pushing with the whole weight's moment,
+    /// but measured worse sideways (no sideways push recovered), so it is off.
     pub shares_by_com: bool,
     /// After a recovery step, hold the COM where it came to rest (`true`) rather than bring
     /// it to the new polygon's centre.
@@ -136,10 +139,12 @@ pub struct SteppingParams {
 }
 
 impl Default for SteppingParams {
-    /// The defaults, chosen by forward pushes of 30-50 N s (scans of `lateral_margin`
-    /// 0.0-0.09, `beyond` 0.0-0.15, `close_speed`, `restep_margin`, the closing step on and
-    /// off): the only setting found that recovers a push past the ankle-only bound (forward
-    /// 30 N s) is this one; `lateral_margin` 0.06 or 0.08 recovers none.
+    /// The defaults, chosen with pushes 1.5-8.5 N s past balance's own figure in each of the
+    /// 8 directions (scans of `lateral_margin` 0.0-0.13, `beyond` 0.0-0.15, `close_speed`,
+    /// `restep_margin`, `shares_by_com`, `hold_where_caught`, `alternate`, the closing step
+    /// on and off). `lateral_margin` 0.1 with `shares_by_com` off recovers every sideways
+    /// push tried up to 32-36 N s (0.07 none); forward pushes then recover nothing past the
+    /// ankles' 27.5 N s (with 0.07 and `shares_by_com` on, 30 N s alone of 28-50 N s).
     fn default() -> Self {
         SteppingParams {
             swing_s: 0.3,
@@ -147,10 +152,10 @@ impl Default for SteppingParams {
             max_step: 0.75,
             min_width: 0.12,
             beyond: 0.05,
-            lateral_margin: 0.07,
+            lateral_margin: 0.1,
             trail_stiffness_scale: 1.0,
             alternate: false,
-            shares_by_com: true,
+            shares_by_com: false,
             hold_where_caught: true,
             max_steps: 3,
             restep_margin: 0.06,
