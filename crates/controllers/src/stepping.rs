@@ -47,9 +47,13 @@
 //!   and the COM slower than `settle_speed`.
 //! - **Deactivate** resets every drive of the character (its own and the inner balance's).
 //!
-//! Measured (the push test, 0.2 s at the pelvis, after 2 s of settling): see the branch's
-//! report; forward pushes just past the ankle-only bound are recovered, most directions are
-//! not improved yet.
+//! Measured with the push test (0.2 s at the pelvis, `--scan-past 10`), ankle-only balance
+//! -> with stepping: 90 deg 25.5 -> 35.5 N s, 180 deg 28.5 -> 40, 270 deg 25 -> 37.5,
+//! 135 deg 20.5 -> 22; 0, 45, 225 and 315 deg unchanged (27.5, 34, 20.5, 34). Not reached:
+//! the 45 N s in every direction. What still fails: after a long step the two feet
+//! make a thin slanted polygon that the COM leaves sideways, a foot the COM has left lifts
+//! off by itself (held as a strut by its posture drives), and the closing step sets the COM
+//! moving again.
 
 use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{Joint, OrientationDrive, Pose, Spring};
@@ -91,6 +95,12 @@ pub struct SteppingParams {
     /// After a recovery step, hold the COM where it came to rest (`true`) rather than bring
     /// it to the new polygon's centre.
     pub hold_where_caught: bool,
+    /// After a recovery step, a foot the COM has left (off the ground) steps when the capture
+    /// point leaves the other foot's polygon by `restep_margin`, lies on the free foot's side
+    /// of the loaded one and outside the hull of both soles. Measured: backward 28.5 ->
+    /// 40 N s, 135 deg 20.5 -> 22 N s, sideways unchanged (without the hull test sideways
+    /// lost its gain).
+    pub step_unloaded_foot: bool,
     /// Most steps of one recovery.
     pub max_steps: u32,
     /// After a touchdown, another step is taken only when the capture point is this far
@@ -140,11 +150,12 @@ pub struct SteppingParams {
 
 impl Default for SteppingParams {
     /// The defaults, chosen with pushes 1.5-8.5 N s past balance's own figure in each of the
-    /// 8 directions (scans of `lateral_margin` 0.0-0.13, `beyond` 0.0-0.15, `close_speed`,
-    /// `restep_margin`, `shares_by_com`, `hold_where_caught`, `alternate`, the closing step
-    /// on and off). `lateral_margin` 0.1 with `shares_by_com` off recovers every sideways
-    /// push tried up to 32-36 N s (0.07 none); forward pushes then recover nothing past the
-    /// ankles' 27.5 N s (with 0.07 and `shares_by_com` on, 30 N s alone of 28-50 N s).
+    /// 8 directions and then the push test (scans of `lateral_margin` 0.0-0.13, `beyond`
+    /// 0.0-0.15, `close_speed`, `restep_margin`, `shares_by_com`, `hold_where_caught`,
+    /// `alternate`, `step_unloaded_foot`, the closing step on and off). `lateral_margin` 0.1
+    /// with `shares_by_com` off recovers sideways pushes (0.07: none); forward pushes then
+    /// recover nothing past the ankles' 27.5 N s (with 0.07 and `shares_by_com` on, 30 N s
+    /// alone of 28-50 N s, and no sideways push).
     fn default() -> Self {
         SteppingParams {
             swing_s: 0.3,
@@ -157,6 +168,7 @@ impl Default for SteppingParams {
             alternate: false,
             shares_by_com: false,
             hold_where_caught: true,
+            step_unloaded_foot: true,
             max_steps: 3,
             restep_margin: 0.06,
             touchdown_s: 0.1,
@@ -492,6 +504,27 @@ impl SteppingController {
             self.closed = true;
         }
         Ok(())
+    }
+
+    /// The convex hull of both soles on the ground (world XZ), whether or not they touch it.
+    fn both_soles(&self, ctx: &ControlContext) -> crate::state::SupportPolygon {
+        let c = ctx.character();
+        let s = ctx.state();
+        let points: Vec<Vec2> = self
+            .legs
+            .iter()
+            .flat_map(|l| {
+                let pose = s.body_poses[l.foot];
+                c.foot_soles[l.foot_index].iter().map(move |&v| {
+                    let w = pose.transform_point(v);
+                    Vec2::new(w.x, w.z)
+                })
+            })
+            .collect();
+        crate::state::SupportPolygon {
+            vertices: crate::state::convex_hull_2d(&points),
+            ground_height: s.support.ground_height,
+        }
     }
 
     /// The centre of a leg's sole (world XZ), whether or not the foot touches the ground.
@@ -953,11 +986,39 @@ impl Controller for SteppingController {
         let grounded = s.non_foot_contacts.is_empty() && s.feet_on_ground.iter().any(|&f| f);
         if self.swing.is_none() && grounded && !settling {
             match Self::excursion(ctx) {
-                Some((e, dir)) if e > self.params.restep_margin && Self::standing(ctx) => {
+                Some((e, dir))
+                    if e > self.params.restep_margin
+                        && (Self::standing(ctx)
+                            || (self.steps > 0 && self.params.step_unloaded_foot)) =>
+                {
                     self.closing = None;
+                    // A trailing foot the COM has left (off the ground, unloaded) steps: it is
+                    // free to move, and the polygon of the one loaded foot no longer holds the
+                    // capture point (measured: backward-diagonal steps left the COM over the
+                    // new foot and the old one in the air, and the body fell waiting).
+                    // Only towards its own side of the loaded foot: on the far side it would
+                    // have to cross over (a sideways push's trailing foot).
+                    let unloaded = self
+                        .legs
+                        .iter()
+                        .position(|l| s.feet_on_ground.get(l.foot_index) == Some(&false))
+                        .filter(|&i| {
+                            let (free, loaded) =
+                                (self.sole_centre(ctx, i), self.sole_centre(ctx, 1 - i));
+                            (s.capture_point - loaded).dot(free - loaded) > 0.0
+                        })
+                        // Not while the capture point lies between the two soles: the free foot
+                        // comes down again by itself there, and stepping it (a sideways push's
+                        // trailing foot) set the body moving again.
+                        .filter(|_| self.both_soles(ctx).signed_distance(s.capture_point) <= 0.0);
+                    let leg = if Self::standing(ctx) {
+                        self.next_leg(ctx, dir)
+                    } else {
+                        unloaded
+                    };
                     if self.steps >= self.params.max_steps {
                         self.given_up = true;
-                    } else if let Some(leg) = self.next_leg(ctx, dir) {
+                    } else if let Some(leg) = leg {
                         self.recovery_direction.get_or_insert(dir);
                         self.closed = false;
                         self.start_swing(ctx, leg, dir)?;

@@ -148,8 +148,9 @@ fn stepping_recovers_pushes_past_the_ankle_bound() {
 }
 
 /// (direction, impulse) pairs recovered at this commit, each past balance's own figure in
-/// that direction (the push test at main: 90 deg 25.5 N s, 270 deg 25 N s).
-const RECOVERED: &[(f32, f32)] = &[(90.0, 32.0), (270.0, 32.0)];
+/// that direction (the push test at main: 90 deg 25.5 N s, 180 deg 28.5 N s, 270 deg
+/// 25 N s).
+const RECOVERED: &[(f32, f32)] = &[(90.0, 32.0), (180.0, 32.0), (270.0, 32.0)];
 
 /// A quietly standing character never gets a bid from stepping: the capture point stays
 /// inside the polygon.
