@@ -35,8 +35,10 @@
 //!   strategy on both feet). The COM is then held where it comes to rest
 //!   (`hold_where_caught`) rather than brought to the new polygon's centre: a long step's
 //!   polygon is a thin slanted band that the COM left sideways on its way to the centre.
-//!   Another step is taken when the capture point leaves the new polygon by more than
-//!   `restep_margin`.
+//!   That point then slides to the polygon's centre at `slide_speed` before it succeeds, so
+//!   that balance finds the COM where it would bring it. Another step is taken when the
+//!   capture point leaves the new polygon by more than `restep_margin` (by a foot the COM
+//!   has left, off the ground, when `step_unloaded_foot`).
 //! - **Closing step** (feet farther apart than `closing_distance`, off by default: measured
 //!   worse): once the COM is slow and the capture point inside, the rear foot steps up
 //!   beside the front one, level with the predicted capture point.
@@ -101,6 +103,11 @@ pub struct SteppingParams {
     /// 40 N s, 135 deg 20.5 -> 22 N s, sideways unchanged (without the hull test sideways
     /// lost its gain).
     pub step_unloaded_foot: bool,
+    /// The point the COM is held at after a step slides to the new polygon's centre at this
+    /// speed (m/s) before it succeeds (0: it stays where the COM came to rest). Measured
+    /// with the 32 pushes past balance's figures (4 per direction): 0 -> 10 recovered,
+    /// 0.05 -> 12, 0.1 -> 13, 0.2 -> 12; the push test's maxima are the same.
+    pub slide_speed: f32,
     /// Most steps of one recovery.
     pub max_steps: u32,
     /// After a touchdown, another step is taken only when the capture point is this far
@@ -169,6 +176,7 @@ impl Default for SteppingParams {
             shares_by_com: false,
             hold_where_caught: true,
             step_unloaded_foot: true,
+            slide_speed: 0.1,
             max_steps: 3,
             restep_margin: 0.06,
             touchdown_s: 0.1,
@@ -209,6 +217,7 @@ impl SteppingParams {
             ("min_width", self.min_width),
             ("lateral_margin", self.lateral_margin),
             ("trail_stiffness_scale", self.trail_stiffness_scale),
+            ("slide_speed", self.slide_speed),
             ("restep_margin", self.restep_margin),
             ("closing_distance", self.closing_distance),
             ("touchdown_s", self.touchdown_s),
@@ -911,7 +920,12 @@ impl Controller for SteppingController {
         {
             return Status::Failed;
         }
+        let centred = match (self.hold_point, s.support.centre()) {
+            (Some(h), Some(c)) if p.slide_speed > 0.0 => h.distance(c) < 1e-3,
+            _ => true,
+        };
         let settled = self.swing.is_none()
+            && centred
             && self.closing.is_none()
             && Self::standing(ctx)
             && s.capture_point_to_support_edge > 0.0
@@ -1036,6 +1050,19 @@ impl Controller for SteppingController {
         if self.steps > 0 && self.swing.is_none() && self.params.hold_where_caught {
             if self.hold_point.is_none() && s.com_velocity.length() < self.params.close_speed {
                 self.hold_point = Some(Vec2::new(s.com.x, s.com.z));
+            }
+            // Then slid slowly to the polygon's centre, so that balance, which brings the COM
+            // there at 0.7 Hz once it takes the body back, finds it there already.
+            if let (Some(h), Some(c)) = (self.hold_point, s.support.centre())
+                && Self::standing(ctx)
+            {
+                let d = c - h;
+                let step = self.params.slide_speed * dt;
+                self.hold_point = Some(if d.length() <= step {
+                    c
+                } else {
+                    h + d.normalize() * step
+                });
             }
         } else {
             self.hold_point = None;
