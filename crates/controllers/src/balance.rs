@@ -246,7 +246,46 @@ impl Controller for BalanceController {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+    fn step(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
+        self.step_on(ctx, dt, None, None, false)
+    }
+
+    fn deactivate(&mut self, ctx: &mut ControlContext) {
+        for j in 0..ctx.character().joints.len() {
+            // Errors here mean the joint is gone; there is nothing left to remove then.
+            let _ = ctx.reset_drives(j);
+        }
+        self.ankles.clear();
+        self.beyond_since = None;
+        self.commanded_cop = None;
+        self.active = false;
+    }
+
+    fn clone_box(&self) -> Option<Box<dyn Controller>> {
+        Some(Box::new(self.clone()))
+    }
+}
+
+impl BalanceController {
+    /// One frame of the ankle strategy (what [`Controller::step`] runs with `None, None`).
+    /// `lifted` (an index into `Character::feet`) is a foot in the air by intent — a
+    /// stepping controller's swing foot — whose ankle gets no torque even while its toe
+    /// still touches; `centre` (world XZ) replaces the support polygon's centre as where
+    /// the COM is brought.
+    ///
+    /// `shares_by_com`: each foot's share of the weight by the lever rule of the COM's
+    /// projection between the feet (where the weight is) instead of the commanded COP's
+    /// (where it should go). In a long split stance after a step the COP's rule gave the rear
+    /// foot the whole weight's moment while it carried a third of it: the torque the ground
+    /// could not react turned the body backwards.
+    pub(crate) fn step_on(
+        &mut self,
+        ctx: &mut ControlContext,
+        _dt: f32,
+        lifted: Option<usize>,
+        centre: Option<Vec2>,
+        shares_by_com: bool,
+    ) -> Result<(), ControllerError> {
         let p = self.params.clone();
         let s = ctx.state();
         let character = ctx.character();
@@ -257,7 +296,7 @@ impl Controller for BalanceController {
         } else {
             self.beyond_since = None;
         }
-        let Some(centre) = s.support.centre() else {
+        let Some(centre) = centre.or_else(|| s.support.centre()) else {
             self.commanded_cop = None;
             return Ok(());
         };
@@ -281,7 +320,7 @@ impl Controller for BalanceController {
             let Some(i) = character.feet.iter().position(|&f| f == foot) else {
                 continue;
             };
-            if !s.feet_on_ground[i] {
+            if !s.feet_on_ground[i] || lifted == Some(i) {
                 continue;
             }
             let sole = sole_polygon(&character.foot_soles[i], &s.body_poses[foot])
@@ -297,8 +336,9 @@ impl Controller for BalanceController {
         let shares: Vec<f32> = if feet.len() == 2 {
             let (c0, c1) = (feet[0].2, feet[1].2);
             let axis = c1 - c0;
+            let at = if shares_by_com { com } else { cop };
             let t = if axis.length_squared() > 1e-8 {
-                ((cop - c0).dot(axis) / axis.length_squared()).clamp(0.0, 1.0)
+                ((at - c0).dot(axis) / axis.length_squared()).clamp(0.0, 1.0)
             } else {
                 0.5
             };
@@ -318,20 +358,5 @@ impl Controller for BalanceController {
             ctx.add_joint_torque(j, torque)?;
         }
         Ok(())
-    }
-
-    fn deactivate(&mut self, ctx: &mut ControlContext) {
-        for j in 0..ctx.character().joints.len() {
-            // Errors here mean the joint is gone; there is nothing left to remove then.
-            let _ = ctx.reset_drives(j);
-        }
-        self.ankles.clear();
-        self.beyond_since = None;
-        self.commanded_cop = None;
-        self.active = false;
-    }
-
-    fn clone_box(&self) -> Option<Box<dyn Controller>> {
-        Some(Box::new(self.clone()))
     }
 }

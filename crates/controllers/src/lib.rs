@@ -29,6 +29,7 @@ pub mod scene;
 pub mod sim;
 pub mod soak;
 pub mod state;
+pub mod stepping;
 pub mod supervisor;
 
 pub use balance::{BalanceController, BalanceParams};
@@ -44,6 +45,7 @@ pub use registry::{ControllerRegistry, ModelContext};
 pub use scene::SceneFile;
 pub use sim::{FrameTiming, Push, SimEvent, Simulation, SimulationSnapshot, character_settings};
 pub use state::{CharacterState, JointState, SupportPolygon};
+pub use stepping::{SteppingController, SteppingParams};
 pub use supervisor::{
     Bid, BiddingRound, RoundReason, Supervisor, SupervisorConfig, Timeline, run_supervisors,
 };
