@@ -2,7 +2,10 @@
 //! push-test protocol): what it does is measured from the physics — the feet's bodies, the
 //! contacts, the COM and the pelvis — not from what the controller reports about itself.
 
-use marionette_controllers::{ControllerRegistry, SteppingController, SteppingParams};
+use marionette_controllers::{
+    ControllerRegistry, PushTestOptions, SceneFile, SteppingController, SteppingParams,
+    run_push_test,
+};
 
 mod common;
 
@@ -102,16 +105,6 @@ fn run(controllers: &[&str], direction_deg: f32, impulse_ns: f32, seconds: f32) 
     out
 }
 
-/// Standing still, feet down, upright, on balance, nothing but the feet touching: the
-/// push-test's notion of survival, measured at the end of the run.
-fn standing(o: &Outcome) -> bool {
-    o.fell_at.is_none()
-        && o.active == "balance"
-        && o.final_speed < 0.05
-        && o.feet_down
-        && o.final_tilt_deg < 10.0
-}
-
 /// A push past what the ankles can take: balance alone does not move a foot and falls,
 /// while stepping lifts a foot and puts it down ahead along the push, and hands the body on
 /// with every drive it set reset.
@@ -132,25 +125,41 @@ fn a_push_past_the_ankle_bound_makes_it_step() {
     assert_eq!(with.stepping_leftovers, 0, "{with:?}");
 }
 
-/// Stepping recovers pushes the ankles alone cannot (see `RECOVERED`), measured as the push
-/// test measures survival; balance alone falls from each.
+/// Stepping recovers pushes the ankles alone cannot, by the push test itself (its protocol:
+/// settle 2 s, 0.2 s at the pelvis, survival judged 3 s later; `scan_past_ns` 10, since
+/// survival with stepping is not monotonic in the impulse). Sideways and backwards it adds at
+/// least 5 N s to balance's figure (measured: +10 to +13.5 N s), and forwards it takes
+/// nothing away. Single hand-made trials proved fragile: a rounding change in the contact
+/// solver turned a backward 32 N s recovery after 1 s of settling into a fall.
 #[test]
-fn stepping_recovers_pushes_past_the_ankle_bound() {
-    for &(direction_deg, impulse_ns) in RECOVERED {
-        let without = run(&WITHOUT, direction_deg, impulse_ns, 5.0);
-        let with = run(&WITH, direction_deg, impulse_ns, 5.0);
-        eprintln!("{direction_deg} deg {impulse_ns} N s\n  without: {without:?}\n  with: {with:?}");
-        assert!(!standing(&without), "{direction_deg} deg: {without:?}");
-        assert!(with.stepped, "{direction_deg} deg: {with:?}");
-        assert!(standing(&with), "{direction_deg} deg: {with:?}");
-        assert_eq!(with.stepping_leftovers, 0);
+fn stepping_raises_the_push_test_figure_sideways_and_backwards() {
+    let registry = ControllerRegistry::with_builtins();
+    let options = PushTestOptions {
+        angles: Some(vec![0.0, 90.0, 180.0, 270.0]),
+        scan_past_ns: 10.0,
+        ..PushTestOptions::default()
+    };
+    let figure = |controllers: &[&str]| {
+        let scene = SceneFile::single("humanoid", controllers);
+        run_push_test(&scene, &registry, &options, |_| {})
+            .unwrap()
+            .directions
+            .iter()
+            .map(|d| d.max_impulse_ns)
+            .collect::<Vec<f32>>()
+    };
+    let without = figure(&WITHOUT);
+    let with = figure(&WITH);
+    eprintln!("0, 90, 180, 270 deg: balance {without:?} N s, with stepping {with:?} N s");
+    assert!(with[0] >= without[0], "forward: {with:?} vs {without:?}");
+    for k in 1..4 {
+        assert!(
+            with[k] >= without[k] + 5.0,
+            "{} deg: {with:?} vs {without:?}",
+            90 * k
+        );
     }
 }
-
-/// (direction, impulse) pairs recovered at this commit, each past balance's own figure in
-/// that direction (the push test at main: 90 deg 25.5 N s, 180 deg 28.5 N s, 270 deg
-/// 25 N s).
-const RECOVERED: &[(f32, f32)] = &[(90.0, 32.0), (180.0, 32.0), (270.0, 32.0)];
 
 /// A quietly standing character never gets a bid from stepping: the capture point stays
 /// inside the polygon.
