@@ -62,7 +62,13 @@ impl Source {
                 }
                 Ok(SceneFile::single(
                     m,
-                    &["ragdoll", "balance", "protective_fall", "get_up"],
+                    &[
+                        "ragdoll",
+                        "balance",
+                        "stepping",
+                        "protective_fall",
+                        "get_up",
+                    ],
                 ))
             }
             Source::Scene(p) => Ok(SceneFile::load(p)?),

@@ -325,17 +325,18 @@ fn panels_run_headless_and_leave_room_for_the_scene() {
         [
             "ragdoll",
             "balance",
+            "stepping",
             "protective_fall",
             "get_up",
             "pose_tracking"
         ]
     );
-    // Balance is active and bids 1 with weight 1; the ragdoll bids its constant 0.1; the
-    // protective fall and the get-up bid nothing on a standing body, the tracker nothing for
-    // the goal Stand.
-    assert_eq!(view.bids[2].effective, 0.0);
-    assert_eq!(view.bids[3].effective, 0.0);
-    assert_eq!(view.bids[4].effective, 0.0);
+    // Balance is active and bids 1 with weight 1; the ragdoll bids its constant 0.1;
+    // stepping, the protective fall and the get-up bid nothing on a quiet stance, the tracker
+    // nothing for the goal Stand.
+    for k in 2..6 {
+        assert_eq!(view.bids[k].effective, 0.0, "{}", view.bids[k].controller);
+    }
     assert!((view.bids[1].effective - 1.0).abs() < 1e-6);
     assert!((view.bids[0].effective - 0.1).abs() < 1e-6);
     assert!(view.bid_history.len() >= 5);
@@ -408,4 +409,28 @@ fn a_push_from_the_buttons_ends_on_the_ground_and_the_get_up_takes_over() {
         matches!((fall, get_up), (Some(f), Some(g)) if f < g),
         "switches {winners:?}"
     );
+}
+
+/// The push buttons trigger stepping: 34 N s to the left (the push test: balance alone falls
+/// from 25.5 N s on, with stepping it stands up to 35.5 N s) hands the body to stepping, which
+/// puts a foot down and gives it back to balance standing.
+#[test]
+fn a_sideways_push_from_the_buttons_is_caught_by_a_step() {
+    let mut session = humanoid();
+    // The push test's settling time: stepping's recoveries depend on the state it starts in.
+    session.run_frames(120);
+    session.push.impulse_ns = 34.0;
+    session.push.direction_deg = 90.0;
+    session.push_button(0).unwrap();
+    session.run_frames(300);
+    let sup = session.sim.supervisor(0).unwrap();
+    let winners: Vec<&str> = sup
+        .timeline()
+        .switches
+        .iter()
+        .map(|r| r.winner.as_str())
+        .collect();
+    assert!(winners.contains(&"stepping"), "switches {winners:?}");
+    assert_eq!(sup.active_name(), "balance", "switches {winners:?}");
+    assert!(sup.state().non_foot_contacts.is_empty(), "standing");
 }
