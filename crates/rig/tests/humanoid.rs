@@ -77,31 +77,50 @@ fn hulls_hold_their_bones_vertices() {
     }
 }
 
-/// Dropped from 0.5 m onto the ground box it comes to rest: within 5 s every body is slower
-/// than 0.1 m/s, and its joints hold (gap under 5 mm).
+/// Dropped onto the ground box from seven heights (0.4 to 0.8 m, so the test does not hang on
+/// one landing) it comes to rest: from some time within 5 s on, through 6 s, every body is
+/// slower than 0.1 m/s, and its joints hold (gap under 5 mm). Before the narrowphase kept the
+/// deepest vertex of a hull's manifold, the drop from 0.5 m left a hand 11 mm in the ground,
+/// bouncing at 0.1 m/s for good.
 #[test]
 fn shipped_humanoid_ragdoll_settles() {
     let s = load_humanoid().unwrap();
-    let mut world = hecs::World::new();
-    scenes::spawn_ground(&mut world);
-    let mut ctx = PhysicsContext::new(Settings::default());
-    let r = spawn_ragdoll(
-        &mut world,
-        &mut ctx,
-        &s,
-        &Pose::from_translation(Vec3::new(0.0, 0.5, 0.0)),
-    )
-    .unwrap();
-    for _ in 0..300 {
-        ctx.step(&mut world, 1.0 / 60.0).unwrap();
-    }
-    for (i, &e) in r.bodies.iter().enumerate() {
-        let v = world.get::<&Velocity>(e).unwrap().linear.length();
-        assert!(v < 0.1, "{} still moves at {v} m/s", s.parts[i].name);
-    }
-    for &j in &r.joints {
-        let gap = scenes::joint_gap(&world, j).unwrap();
-        assert!(gap < 0.005, "joint gap {gap} m");
+    for height in [0.4f32, 0.45, 0.5, 0.55, 0.6, 0.7, 0.8] {
+        let mut world = hecs::World::new();
+        scenes::spawn_ground(&mut world);
+        let mut ctx = PhysicsContext::new(Settings::default());
+        let r = spawn_ragdoll(
+            &mut world,
+            &mut ctx,
+            &s,
+            &Pose::from_translation(Vec3::new(0.0, height, 0.0)),
+        )
+        .unwrap();
+        // The last frame at which some body moved at 0.1 m/s or more.
+        let mut last_moving = None;
+        let mut fastest = (0.0f32, 0usize);
+        for frame in 0..360 {
+            ctx.step(&mut world, 1.0 / 60.0).unwrap();
+            for (i, &e) in r.bodies.iter().enumerate() {
+                let v = world.get::<&Velocity>(e).unwrap().linear.length();
+                if v >= 0.1 {
+                    last_moving = Some(frame);
+                    if frame >= 300 && v > fastest.0 {
+                        fastest = (v, i);
+                    }
+                }
+            }
+        }
+        assert!(
+            last_moving.is_none_or(|f| f < 300),
+            "from {height} m: still moving after 5 s ({} at {} m/s, last at frame {last_moving:?})",
+            s.parts[fastest.1].name,
+            fastest.0
+        );
+        for &j in &r.joints {
+            let gap = scenes::joint_gap(&world, j).unwrap();
+            assert!(gap < 0.005, "from {height} m: joint gap {gap} m");
+        }
     }
 }
 

@@ -53,8 +53,14 @@ impl SupportMap for Vec3 {
 /// The outcome of [`gjk_closest`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct GjkResult {
-    /// Distance between the sets (m); 0 when they overlap.
+    /// Distance between the sets (m); 0 when they overlap. An upper bound of the true
+    /// distance (the simplex lies inside the Minkowski difference), tight when GJK converged.
     pub distance: f32,
+    /// A lower bound of the distance (m): the farthest support plane found, `v . w / |v|`;
+    /// 0 when they overlap. Round-off can stop GJK before the bounds meet (a 100 m box
+    /// against a hand touching it: 35 mm apart by `distance`, 0 in truth), so a decision that
+    /// the sets are apart must use this one.
+    pub lower_bound: f32,
     /// Closest point on A.
     pub point_a: Vec3,
     /// Closest point on B.
@@ -207,6 +213,7 @@ pub(crate) fn gjk_closest<A: SupportMap + ?Sized, B: SupportMap + ?Sized>(
     simplex.len = 1;
     let mut v = simplex.vertices[0].w;
     let mut size_sq = v.length_squared().max(start.length_squared());
+    let mut lower_bound = 0.0f32;
     let mut iterations = 0;
     while iterations < MAX_ITERATIONS {
         iterations += 1;
@@ -216,14 +223,16 @@ pub(crate) fn gjk_closest<A: SupportMap + ?Sized, B: SupportMap + ?Sized>(
         }
         let next = vertex(-v);
         size_sq = size_sq.max(next.w.length_squared());
+        // Every point of the difference lies beyond the plane through `next` normal to `v`.
+        let v_len = vv.sqrt();
+        let vw = v.dot(next.w);
+        lower_bound = lower_bound.max(vw / v_len);
         if simplex.contains(next.w) || simplex.len >= 4 {
             // A repeated support point: the simplex holds the closest feature. (A full
             // simplex cannot happen for finite input: a solved one keeps at most 3 vertices.)
             break;
         }
-        let v_len = vv.sqrt();
         // |v| * (upper bound - lower bound) of the distance.
-        let vw = v.dot(next.w);
         let gap = vv - vw;
         let tolerance = v_len * (RELATIVE_TOLERANCE * v_len + ABSOLUTE_TOLERANCE * size_sq.sqrt());
         let converged = gap <= tolerance;
@@ -262,6 +271,7 @@ pub(crate) fn gjk_closest<A: SupportMap + ?Sized, B: SupportMap + ?Sized>(
     let (point_a, point_b) = simplex.witnesses();
     GjkResult {
         distance,
+        lower_bound: lower_bound.min(distance),
         point_a,
         point_b,
         normal: -v / distance,
@@ -274,6 +284,7 @@ fn overlap(simplex: &Simplex, iterations: u32) -> GjkResult {
     let (point_a, point_b) = simplex.witnesses();
     GjkResult {
         distance: 0.0,
+        lower_bound: 0.0,
         point_a,
         point_b,
         normal: Vec3::ZERO,
@@ -597,6 +608,49 @@ mod tests {
             b: Vec3::new(0.2, 2.0, 0.2),
         };
         assert!(gjk_closest(&seg, &b).overlapping);
+    }
+
+    /// Against a 100 m floor box GJK's f32 simplex can stop short (its upper bound `distance`
+    /// then says centimetres apart); `lower_bound` never exceeds the true distance and
+    /// `distance` never falls below it. Small rotated boxes from touching to 2 cm above.
+    #[test]
+    fn bounds_bracket_the_distance_against_a_huge_box() {
+        let floor = ConvexHull::cuboid(Vec3::new(100.0, 1.0, 100.0));
+        let floor = Placed {
+            hull: &floor,
+            pose: Pose::from_translation(Vec3::new(0.0, -1.0, 0.0)),
+        };
+        let small = ConvexHull::cuboid(Vec3::new(0.04, 0.02, 0.09));
+        let mut rng = Lcg(11);
+        let mut stopped_short = 0;
+        for k in 0..400 {
+            let rotation = Quat::from_euler(
+                glam::EulerRot::XYZ,
+                rng.next() * 3.0,
+                rng.next() * 3.0,
+                rng.next() * 3.0,
+            );
+            let lowest = small
+                .vertices()
+                .iter()
+                .map(|v| (rotation * *v).y)
+                .fold(f32::INFINITY, f32::min);
+            let gap = 0.02 * (k % 20) as f32 / 19.0;
+            let pose = Pose::new(Vec3::new(rng.next(), gap - lowest, rng.next()), rotation);
+            let r = gjk_closest(&floor, &Placed { hull: &small, pose });
+            // Rounding of coordinates up to 100 m in f32 (ulp 7.6e-6 m).
+            let tol = 2e-5;
+            assert!(r.lower_bound <= gap + tol, "lower bound {r:?} above {gap}");
+            assert!(
+                r.overlapping || r.distance >= gap - tol,
+                "{r:?} below {gap}"
+            );
+            if r.distance > gap + 1e-3 {
+                stopped_short += 1;
+            }
+        }
+        // The case this guards against does occur here (reported, not required).
+        println!("{stopped_short} of 400 runs stopped more than 1 mm short");
     }
 
     #[test]

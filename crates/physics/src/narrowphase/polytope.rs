@@ -599,7 +599,8 @@ fn collide_polys_with(
 
     // GJK first: most candidate pairs are farther apart than the margin, which GJK proves in
     // a few support scans, while SAT's edge query costs O(E_a E_b) (a pair of 64-vertex
-    // hulls: ~45 us). Pairs it proves apart could not touch within the step.
+    // hulls: ~45 us). Pairs it proves apart (by its lower bound: its distance is an upper
+    // one) could not touch within the step.
     let gap = gjk_closest(
         &Placed {
             poly: a,
@@ -610,7 +611,7 @@ fn collide_polys_with(
             pose: b_to_a,
         },
     );
-    if !gap.overlapping && gap.distance > margin {
+    if !gap.overlapping && gap.lower_bound > margin {
         return false;
     }
 
@@ -880,17 +881,36 @@ fn clip_contact(job: &ClipJob, out: &mut ContactManifold) -> bool {
     let incident = job.incident;
     let (ref_normal, ref_offset) = reference.face_plane(job.ref_face);
 
-    // Incident face: the most anti-parallel to the reference normal.
-    let mut inc_face = 0;
+    // Incident face: of the faces around the incident's deepest vertex (its support point
+    // against the reference normal), the most anti-parallel to that normal. The most
+    // anti-parallel face of all need not hold that vertex on a hull with long thin facets,
+    // and the manifold then misses the deepest point: a rounded hand 11 mm into the ground
+    // was reported 5 mm above it, and chattered there for good.
+    let (deepest, _) = incident.support(job.inc_to_ref.inverse_transform_vector(-ref_normal));
+    let mut inc_face = usize::MAX;
     let mut inc_dot = f32::INFINITY;
     for f in 0..incident.face_count() {
         let d = job
             .inc_to_ref
             .transform_vector(incident.face_normal(f))
             .dot(ref_normal);
-        if d < inc_dot {
+        if d < inc_dot && incident.face_loop(f).contains(&deepest) {
             inc_dot = d;
             inc_face = f;
+        }
+    }
+    if inc_face == usize::MAX {
+        // Not reached for a well-formed polytope (every vertex is on a face); keep the old
+        // choice rather than no manifold.
+        for f in 0..incident.face_count() {
+            let d = job
+                .inc_to_ref
+                .transform_vector(incident.face_normal(f))
+                .dot(ref_normal);
+            if d < inc_dot {
+                inc_dot = d;
+                inc_face = f;
+            }
         }
     }
 
@@ -1327,6 +1347,73 @@ mod tests {
         assert!(
             (zs[0] + 0.7).abs() < 1e-4 && (zs[1] - 0.3).abs() < 1e-4,
             "{zs:?}"
+        );
+    }
+
+    /// A hull pressed into a wide floor box keeps its deepest vertex in the manifold: the
+    /// manifold's deepest point is the SAT depth (the lowest vertex), over many poses of
+    /// limb-like 64-vertex hulls from 3 cm deep to just touching. Choosing the incident face
+    /// as the most anti-parallel one of all missed that vertex on hulls with long thin facets
+    /// (a shipped hand 11 mm into the ground was reported 5 mm above it).
+    #[test]
+    fn manifold_keeps_the_deepest_vertex_against_a_floor() {
+        let mut state = 0x9e37_79b9u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        let floor = Shape::cuboid(Vec3::new(100.0, 1.0, 100.0));
+        let floor_pose = at(0.0, -1.0, 0.0);
+        let pf = Poly::from_shape(&floor).unwrap();
+        let mut worst = 0.0f32;
+        let mut cases = 0;
+        for h in 0..12 {
+            let (rx, ry, rz) = (
+                0.02 + 0.1 * next(),
+                0.02 + 0.1 * next(),
+                0.02 + 0.1 * next(),
+            );
+            let points: Vec<Vec3> = (0..300)
+                .map(|_| {
+                    let v = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize();
+                    Vec3::new(v.x * rx, v.y * ry, v.z * rz)
+                })
+                .collect();
+            let hull = ConvexHull::from_points_reduced(&points, 64).unwrap();
+            let shape = Shape::ConvexHull(Arc::new(hull.clone()));
+            let ph = Poly::from_shape(&shape).unwrap();
+            for k in 0..60 {
+                let rot = Quat::from_scaled_axis(
+                    Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 6.0,
+                );
+                let lowest = hull
+                    .vertices()
+                    .iter()
+                    .map(|v| (rot * *v).y)
+                    .fold(f32::INFINITY, f32::min);
+                let depth = 0.03 * (k as f32 / 59.0);
+                let pose = Pose::new(Vec3::new(0.0, -lowest - depth, 0.0), rot);
+                let mut m = ContactManifold::default();
+                assert!(
+                    collide_polys(&pf, &floor_pose, &ph, &pose, 0.02, &mut m),
+                    "hull {h} pose {k}: no manifold {depth} m deep"
+                );
+                let deepest = m
+                    .points()
+                    .iter()
+                    .map(|p| p.separation)
+                    .fold(f32::INFINITY, f32::min);
+                worst = worst.max((deepest + depth).abs());
+                cases += 1;
+            }
+        }
+        // The floor's face is the reference and clips nothing: the deepest manifold point is
+        // the lowest vertex, to rounding (positions near 0.1 m, f32).
+        assert!(
+            worst < 1e-5,
+            "deepest point off by {worst} m over {cases} poses"
         );
     }
 

@@ -632,6 +632,7 @@ fn point_cuboid(p: Vec3, half_extents: Vec3) -> GjkResult {
     let overlapping = distance <= DIRECTION_TOLERANCE * half_extents.max_element();
     GjkResult {
         distance: if overlapping { 0.0 } else { distance },
+        lower_bound: if overlapping { 0.0 } else { distance },
         point_a: p,
         point_b: q,
         normal: if overlapping {
@@ -642,6 +643,27 @@ fn point_cuboid(p: Vec3, half_extents: Vec3) -> GjkResult {
         overlapping,
         iterations: 0,
     }
+}
+
+/// Closest points of a segment and a centred box, for a segment within `reach` of it; `None`
+/// when it is surely farther. GJK runs on the box clipped to the segment's bounds grown by
+/// `reach` (in the box's frame an axis-aligned box again): the closest point of the box
+/// within `reach` lies inside those bounds, so the answer is the same, while the clipped
+/// box's corners stay near the segment. On the whole box a 100 m floor puts GJK's simplex
+/// vertices 141 m out and f32 round-off stops it centimetres short of a capsule touching it.
+/// An overlap is reported as by GJK on the whole box (the caller's push-out uses the box).
+fn segment_cuboid(p0: Vec3, p1: Vec3, half_extents: Vec3, reach: f32) -> Option<GjkResult> {
+    let lo = (p0.min(p1) - Vec3::splat(reach)).max(-half_extents);
+    let hi = (p0.max(p1) + Vec3::splat(reach)).min(half_extents);
+    if lo.cmpgt(hi).any() {
+        return None;
+    }
+    let centre = 0.5 * (lo + hi);
+    let clipped = Polytope::Cuboid(0.5 * (hi - lo));
+    let mut r = gjk::gjk_closest(&Core::Segment(p0 - centre, p1 - centre), &clipped);
+    r.point_a += centre;
+    r.point_b += centre;
+    Some(r)
 }
 
 /// A round shape against a box or hull at `pose_b`; works in B's local frame.
@@ -660,6 +682,12 @@ fn round_polytope(
     let core = core.map(|p| to_local * p);
     let closest = match (core, poly) {
         (Core::Point(p), Polytope::Cuboid(h)) => point_cuboid(p, h),
+        (Core::Segment(p0, p1), Polytope::Cuboid(h)) => {
+            match segment_cuboid(p0, p1, h, radius + margin.max(0.0)) {
+                Some(closest) => closest,
+                None => return nothing(out),
+            }
+        }
         _ => gjk::gjk_closest(&core, &poly),
     };
     if !closest.overlapping {
@@ -976,6 +1004,46 @@ mod tests {
 
     fn near(a: Vec3, b: Vec3, tol: f32) -> bool {
         (a - b).length() <= tol
+    }
+
+    /// A capsule near a 100 m floor box gets its true height: over many tilts and heights,
+    /// from 2 cm deep to 1.5 cm above (inside the 2 cm margin), the deepest point's separation
+    /// is the capsule's lowest point over the floor. GJK on the whole box stopped up to
+    /// centimetres short (its simplex spans 141 m in f32); the box is clipped near the segment.
+    #[test]
+    fn capsule_on_a_wide_floor_box_gets_its_true_height() {
+        let floor = Shape::cuboid(Vec3::new(100.0, 1.0, 100.0));
+        let floor_pose = Pose::from_translation(Vec3::new(3.0, -1.0, -7.0));
+        let (half, radius) = (0.15, 0.05);
+        let capsule = Shape::capsule(half, radius);
+        let mut worst = 0.0f32;
+        let mut cases = 0;
+        for i in 0..40 {
+            let tilt = i as f32 * 0.04; // 0 to 1.56 rad from vertical
+            let yaw = i as f32 * 0.7;
+            let axis = Vec3::new(tilt.sin() * yaw.cos(), tilt.cos(), tilt.sin() * yaw.sin());
+            for k in 0..36 {
+                let height = -0.02 + 0.035 * k as f32 / 35.0;
+                // The lowest point of the capsule is `half |axis.y| + radius` below its centre.
+                let centre_y = height + half * axis.y.abs() + radius;
+                let x = 0.37 * i as f32 - 5.0;
+                let pose = along(Vec3::new(x, centre_y, 0.11 * k as f32), axis);
+                let m = shape_pair(&capsule, &pose, &floor, &floor_pose, 0.02)
+                    .unwrap_or_else(|| panic!("tilt {tilt} height {height}: no contact"));
+                let deepest = m
+                    .points()
+                    .iter()
+                    .map(|p| p.separation)
+                    .fold(f32::INFINITY, f32::min);
+                worst = worst.max((deepest - height).abs());
+                cases += 1;
+            }
+        }
+        // Rounding of positions of a few metres in f32: micrometres.
+        assert!(
+            worst < 1e-5,
+            "separation off by {worst} m over {cases} poses"
+        );
     }
 
     /// The bounding-sphere early-out is exact where it is tight: two capsules end to end along
