@@ -453,7 +453,17 @@ impl CharacterState {
         let (mut cop_sum, mut cop_weight) = (Vec2::ZERO, 0.0f32);
         self.feet_on_ground = vec![false; character.feet.len()];
         self.non_foot_contacts.clear();
-        for contact in physics.contacts() {
+        // The character's contacts, merged from its bodies' lists in the contact list's own
+        // order (so the sums below add in the same order as a scan of every contact would).
+        let mut ids: Vec<u32> = character
+            .bodies
+            .iter()
+            .flat_map(|&e| physics.contact_indices_of(e))
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let all = physics.contacts();
+        for contact in ids.iter().map(|&i| &all[i as usize]) {
             let a = character.bodies.iter().position(|&e| e == contact.entity_a);
             let b = character.bodies.iter().position(|&e| e == contact.entity_b);
             // Only contacts between the character and something else.

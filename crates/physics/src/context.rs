@@ -355,6 +355,8 @@ pub struct PhysicsContext {
     /// Events not yet drained.
     pub(crate) events: Vec<PhysicsEvent>,
     pub(crate) scratch: Scratch,
+    /// The contacts by body, rebuilt with the contact list.
+    pub(crate) contact_index: crate::contact_index::ContactIndex,
 }
 
 /// How close (m) a new contact point must be to an old one of the same pair to inherit its
@@ -390,6 +392,7 @@ impl PhysicsContext {
             touching: Vec::new(),
             events: Vec::new(),
             scratch: Scratch::default(),
+            contact_index: Default::default(),
         }
     }
 
@@ -416,6 +419,48 @@ impl PhysicsContext {
     /// The persistent contacts of the last step, in a deterministic order.
     pub fn contacts(&self) -> &[Contact] {
         &self.contacts
+    }
+
+    /// The contacts of the last step that name `body` (as A or B), in the order of
+    /// [`contacts`](Self::contacts). A lookup in a table rebuilt with the contact list, so a
+    /// character reads its own contacts without scanning the whole world's.
+    ///
+    /// ```
+    /// use marionette_physics::{Collider, PhysicsContext, Pose, RigidBody, Settings, Shape, Velocity};
+    /// use glam::Vec3;
+    ///
+    /// let mut world = hecs::World::new();
+    /// let floor = world.spawn((RigidBody::fixed(), Pose::IDENTITY, Velocity::default(),
+    ///     Collider::new(Shape::plane(Vec3::Y))));
+    /// let mp = Shape::sphere(0.1).mass_properties(1000.0).unwrap();
+    /// let ball = world.spawn((
+    ///     RigidBody::dynamic().with_mass_properties(mp).unwrap(),
+    ///     Pose::from_translation(Vec3::new(0.0, 0.1, 0.0)),
+    ///     Velocity::default(),
+    ///     Collider::new(Shape::sphere(0.1)),
+    /// ));
+    /// let mut physics = PhysicsContext::new(Settings::default());
+    /// physics.step(&mut world, 1.0 / 60.0).unwrap();
+    /// let touching: Vec<_> = physics.contacts_of(ball).collect();
+    /// assert_eq!(touching.len(), 1);
+    /// assert!(touching[0].entity_a == floor || touching[0].entity_b == floor);
+    /// ```
+    pub fn contacts_of(&self, body: hecs::Entity) -> impl Iterator<Item = &Contact> + '_ {
+        self.contact_indices_of(body)
+            .map(move |i| &self.contacts[i as usize])
+    }
+
+    /// Indices into [`contacts`](Self::contacts) of the contacts that name `body`, ascending:
+    /// to merge several bodies' contacts in the list's order.
+    pub fn contact_indices_of(&self, body: hecs::Entity) -> impl Iterator<Item = u32> + '_ {
+        self.contact_index
+            .of_slot(body.id())
+            .iter()
+            .copied()
+            .filter(move |&i| {
+                let c = &self.contacts[i as usize];
+                c.entity_a == body || c.entity_b == body
+            })
     }
 
     /// The warm-start impulses a joint carried out of the last step.
@@ -1031,6 +1076,7 @@ impl PhysicsContext {
         new_contacts.sort_unstable_by_key(|c| c.key());
         self.contacts = new_contacts;
         s.contacts_back = old;
+        self.contact_index.rebuild(&self.contacts);
     }
 
     fn joint_params(&self, h: f32) -> solver::JointParams {

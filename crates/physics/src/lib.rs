@@ -14,6 +14,7 @@
 pub mod broadphase;
 pub mod collider;
 pub mod components;
+mod contact_index;
 pub mod context;
 pub mod debug_draw;
 pub mod error;

@@ -159,6 +159,7 @@ impl PhysicsContext {
             }
         }
         self.contacts = snapshot.contacts.clone();
+        self.contact_index.rebuild(&self.contacts);
         self.joint_impulses = snapshot.joint_impulses.clone();
         self.excluded_pairs = snapshot.excluded_pairs.clone();
         self.touching = snapshot.touching.clone();
