@@ -624,3 +624,52 @@ fn resting_box_pairs_reuse_their_manifolds_and_moving_ones_do_not() {
         "the taller box's points: deepest {deepest} m"
     );
 }
+
+/// `contacts_of` answers what a scan of `contacts()` for the body would, in the same order,
+/// for every body of a settling humanoid and a box stack; a despawned body's slot, reused by a
+/// new entity, gives the old entity nothing.
+#[test]
+fn contacts_of_matches_a_scan_of_every_contact() {
+    for mut scene in [
+        scenes::capsule_humanoid_drop(0.3),
+        scenes::box_stack(5, 0.5),
+    ] {
+        let mut checked = 0;
+        for step in 0..120 {
+            scene.step(1.0 / 60.0).unwrap();
+            if step % 20 != 19 {
+                continue;
+            }
+            let bodies: Vec<hecs::Entity> = scene.world.iter().map(|e| e.entity()).collect();
+            for &e in &bodies {
+                let scan: Vec<(hecs::Entity, hecs::Entity, u32)> = scene
+                    .context
+                    .contacts()
+                    .iter()
+                    .filter(|c| c.entity_a == e || c.entity_b == e)
+                    .map(|c| (c.entity_a, c.entity_b, c.manifold.count))
+                    .collect();
+                let lookup: Vec<(hecs::Entity, hecs::Entity, u32)> = scene
+                    .context
+                    .contacts_of(e)
+                    .map(|c| (c.entity_a, c.entity_b, c.manifold.count))
+                    .collect();
+                assert_eq!(lookup, scan, "body {e:?} at step {step}");
+                checked += scan.len();
+            }
+        }
+        assert!(checked > 0, "the scene made no contact to check");
+    }
+    // A slot reused after a despawn: the stale entity names no contact.
+    let mut scene = scenes::box_stack(2, 0.5);
+    scene.step(1.0 / 60.0).unwrap();
+    let top = *scene.bodies.last().unwrap();
+    let before = scene.context.contacts_of(top).count();
+    assert!(before > 0);
+    scene.world.despawn(top).unwrap();
+    let newcomer = scene.world.spawn(());
+    assert_eq!(newcomer.id(), top.id(), "hecs reuses the slot");
+    // Until the next step the contacts are last step's, naming the old entity.
+    assert_eq!(scene.context.contacts_of(top).count(), before);
+    assert_eq!(scene.context.contacts_of(newcomer).count(), 0);
+}
