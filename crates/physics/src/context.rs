@@ -1044,6 +1044,7 @@ impl PhysicsContext {
                 .for_each(|(pairs, out)| {
                     out.contacts.clear();
                     out.counts = PairCounts::default();
+                    let mut cursor = 0;
                     for &(p, q) in pairs {
                         inputs.collide_pair(
                             p,
@@ -1051,6 +1052,7 @@ impl PhysicsContext {
                             &mut out.contacts,
                             &mut out.manifolds,
                             &mut out.counts,
+                            &mut cursor,
                         );
                     }
                 });
@@ -1061,6 +1063,7 @@ impl PhysicsContext {
             }
         } else {
             let mut counts = PairCounts::default();
+            let mut cursor = 0;
             for &(p, q) in &s.pairs {
                 inputs.collide_pair(
                     p,
@@ -1068,6 +1071,7 @@ impl PhysicsContext {
                     &mut new_contacts,
                     &mut s.manifold_scratch,
                     &mut counts,
+                    &mut cursor,
                 );
             }
             self.matched_points += counts.matched;
@@ -1373,6 +1377,47 @@ impl NarrowphaseChunk {
     }
 }
 
+/// The index of the first contact of `old` (sorted by key) whose key is not below `key`:
+/// `old.partition_point(|c| c.key() < key)`, searched outward from `cursor`, the last answer,
+/// which it then holds. The broadphase's pairs come in nearly the order of the contact keys,
+/// so a lookup touches a few neighbouring contacts rather than log2(n) scattered ones (a
+/// 500-character crowd keeps ~10 MB of contacts: each probe of a bisection is a cache miss).
+fn seek(old: &[Contact], key: (u64, u64, u32), cursor: &mut usize) -> usize {
+    let n = old.len();
+    let h = (*cursor).min(n);
+    // Bracket the answer in [lo, hi], doubling the step away from the cursor.
+    let (lo, hi) = if h < n && old[h].key() < key {
+        let (mut lo, mut hi, mut step) = (h + 1, h + 1, 1);
+        while hi < n && old[hi].key() < key {
+            lo = hi + 1;
+            hi = lo + step;
+            step *= 2;
+        }
+        (lo, hi.min(n))
+    } else {
+        let (mut lo, mut hi, mut step) = (0, h, 1);
+        while hi > 0 {
+            let probe = hi.saturating_sub(step);
+            if old[probe].key() < key {
+                lo = probe + 1;
+                break;
+            }
+            hi = probe;
+            step *= 2;
+        }
+        (lo, hi)
+    };
+    let i = lo + old[lo..hi].partition_point(|c| c.key() < key);
+    *cursor = i;
+    i
+}
+
+/// The contact of `old` with exactly `key` (keys are unique), by [`seek`].
+fn find(old: &[Contact], key: (u64, u64, u32), cursor: &mut usize) -> Option<usize> {
+    let i = seek(old, key, cursor);
+    (i < old.len() && old[i].key() == key).then_some(i)
+}
+
 /// What the narrowphase of one pair reads.
 struct PairInputs<'a> {
     proxy_body: &'a [u32],
@@ -1389,6 +1434,7 @@ struct PairInputs<'a> {
 
 impl PairInputs<'_> {
     /// The contacts of proxy pair (p, q), warm-started from last step's, appended to `out`.
+    /// `cursor` is where the last lookup in last step's contacts ended (see [`seek`]).
     fn collide_pair(
         &self,
         p: u32,
@@ -1396,6 +1442,7 @@ impl PairInputs<'_> {
         out: &mut Vec<Contact>,
         manifolds: &mut Vec<ContactManifold>,
         counts: &mut PairCounts,
+        cursor: &mut usize,
     ) {
         let s = self;
         let old = self.old;
@@ -1414,7 +1461,7 @@ impl PairInputs<'_> {
             && (s.sleeping[bb] || s.kinds[bb] != BodyKind::Dynamic);
         if sleeping_pair {
             // Keep the sleeping pair's manifolds as they were.
-            let lo = old.partition_point(|c| c.key() < (ea.to_bits().get(), eb.to_bits().get(), 0));
+            let lo = seek(old, (ea.to_bits().get(), eb.to_bits().get(), 0), cursor);
             for c in old[lo..]
                 .iter()
                 .take_while(|c| c.entity_a == ea && c.entity_b == eb)
@@ -1436,8 +1483,7 @@ impl PairInputs<'_> {
         let polytopes = is_polytope(&ca.shape) && is_polytope(&cb.shape);
         let shapes = (shape_key(&ca.shape), shape_key(&cb.shape));
         if polytopes
-            && let Ok(i) =
-                old.binary_search_by(|c| c.key().cmp(&(ea.to_bits().get(), eb.to_bits().get(), 0)))
+            && let Some(i) = find(old, (ea.to_bits().get(), eb.to_bits().get(), 0), cursor)
             && let Some(manifold) =
                 old[i]
                     .frame
@@ -1465,7 +1511,7 @@ impl PairInputs<'_> {
             // Warm start from the same features of last step's manifold; a point whose
             // features changed (a reference face that flipped between two nearly parallel
             // faces) takes the impulse of the old point it sits on, if one is that close.
-            if let Ok(i) = old.binary_search_by(|c| c.key().cmp(&contact.key())) {
+            if let Some(i) = find(old, contact.key(), cursor) {
                 let prev = &old[i];
                 let prev_points = prev.manifold.points();
                 let mut used = [false; MAX_MANIFOLD_POINTS];
@@ -1566,6 +1612,42 @@ impl Scratch {
             BodyKind::Dynamic => !self.sleeping[i],
             BodyKind::Kinematic => true,
             BodyKind::Static => false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `seek` and `find` answer what a bisection does from any cursor, for present and absent
+    /// keys, on lists of 0 to 40 contacts.
+    #[test]
+    fn seek_matches_a_bisection_from_any_cursor() {
+        let entity = |bits: u64| hecs::Entity::from_bits(bits).unwrap();
+        for n in 0..40u64 {
+            // Keys (a, b, sub): every third slot skipped, so some probes are absent.
+            let old: Vec<Contact> = (0..n)
+                .map(|k| Contact {
+                    entity_a: entity((1 << 32) | (3 * k + 1)),
+                    entity_b: entity((1 << 32) | (3 * k + 2)),
+                    manifold: ContactManifold::default(),
+                    impulses: Default::default(),
+                    frame: PairFrame::default(),
+                })
+                .collect();
+            for probe in 0..3 * n + 4 {
+                let key = ((1 << 32) | probe, (1 << 32) | (probe + 1), 0);
+                let expected = old.partition_point(|c| c.key() < key);
+                let exact = old.binary_search_by(|c| c.key().cmp(&key)).ok();
+                for start in 0..n as usize + 2 {
+                    let mut cursor = start;
+                    assert_eq!(seek(&old, key, &mut cursor), expected, "n {n} key {key:?}");
+                    assert_eq!(cursor, expected);
+                    let mut cursor = start;
+                    assert_eq!(find(&old, key, &mut cursor), exact, "n {n} key {key:?}");
+                }
+            }
         }
     }
 }
