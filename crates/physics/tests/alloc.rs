@@ -12,6 +12,9 @@ use marionette_physics::{PhysicsContext, Pose, Settings};
 struct Counting;
 
 static COUNTING: AtomicBool = AtomicBool::new(false);
+/// The counter is process-wide: the tests of this file take turns, or one counts what the
+/// other allocates meanwhile (12 allocations once, from the memory report of the other test).
+static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
 unsafe impl GlobalAlloc for Counting {
@@ -39,6 +42,7 @@ static GLOBAL: Counting = Counting;
 /// (drives), joint force reports: after they settle, 120 steps allocate nothing.
 #[test]
 fn a_settled_heap_steps_without_allocating() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let mut world = hecs::World::new();
     scenes::spawn_ground(&mut world);
     let options = HumanoidOptions {
@@ -105,6 +109,7 @@ fn a_settled_heap_steps_without_allocating() {
 /// the solver's arrays.
 #[test]
 fn buffers_stay_flat_once_settled() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
     let mut world = hecs::World::new();
     scenes::spawn_ground(&mut world);
     for k in 0..3 {
