@@ -86,3 +86,45 @@ fn resting_humanoid_sleeps() {
         heights.len()
     );
 }
+
+/// Known defect, kept as a reproduction (ignored in CI until fixed): three capsule humanoids
+/// dropped on each other at the default settings (4 substeps, one solve and one relax
+/// iteration) — the heap of `tests/runtime_changes.rs`, 30 m out — spike a hand to the
+/// solver's 100 rad/s bound at step 48 as the third lands. The same step at 16 iterations
+/// gives 33 rad/s and 5 m/s at most, without warm starting 32 rad/s: the sequential impulses
+/// overshoot in this impact (more substeps help less than iterations; two iterations reach
+/// 100 m/s). The step checks trip on it in debug builds.
+#[test]
+#[ignore = "known defect: an under-converged impact spikes a hand to the speed clamp"]
+fn heaps_land_below_the_speed_clamp() {
+    use marionette_physics::glam::{Quat, Vec3};
+    use marionette_physics::scenes::HumanoidOptions;
+    use marionette_physics::{PhysicsContext, Pose, Settings, Velocity};
+    let mut world = hecs::World::new();
+    scenes::spawn_ground(&mut world);
+    let mut bodies = Vec::new();
+    for k in 0..3 {
+        for x in [0.0f32, 30.0] {
+            let at = Pose::new(
+                Vec3::new(x + 0.2 * k as f32, 0.6 + 0.5 * k as f32, 0.1 * k as f32),
+                Quat::from_rotation_z(std::f32::consts::FRAC_PI_2)
+                    * Quat::from_rotation_x(0.7 * k as f32),
+            );
+            let h = scenes::spawn_capsule_humanoid(&mut world, &at, HumanoidOptions::default())
+                .unwrap();
+            bodies.extend(h.bodies);
+        }
+    }
+    let mut settings = Settings::default();
+    settings.checks.enabled = false;
+    let mut physics = PhysicsContext::new(settings);
+    let mut fastest = 0.0f32;
+    for _ in 0..120 {
+        physics.step(&mut world, 1.0 / 60.0).unwrap();
+        for &b in &bodies {
+            fastest = fastest.max(world.get::<&Velocity>(b).unwrap().angular.length());
+        }
+    }
+    // A limb landing in a heap turns at tens of rad/s at most; the bound is 100.
+    assert!(fastest < 60.0, "a body reached {fastest} rad/s");
+}
