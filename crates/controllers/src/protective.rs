@@ -253,7 +253,7 @@ impl Controller for ProtectiveFallController {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+    fn step(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
         let Some(dir) = self.direction else {
             return Ok(());
         };
@@ -293,7 +293,20 @@ impl Controller for ProtectiveFallController {
             let relative = s.body_velocities[upper].angular - s.body_velocities[parent].angular;
             let rate = relative - bone * relative.dot(bone);
             let hold = -(com - shoulder).cross(gravity * m);
-            let torque = inertia * (w * w * error - 2.0 * w * rate) + hold;
+            // The torque is held for the whole frame, and it acts on the upper arm first: with
+            // the elbow giving, what it turns can be as little as the upper arm alone (about a
+            // quarter of the arm's inertia). Gains set on the whole arm's inertia then reversed
+            // the upper arm's rate within a frame and the arms flailed at 20-45 rad/s in the
+            // air until a hand hit the solver's 100 rad/s bound. So the damping may at most
+            // stop the upper arm's own rate within a frame, and the spring is held to the
+            // same bound (an explicit spring is stable while omega dt stays below 2).
+            let (m_upper, com_upper) = s.mass_and_com(c, &[upper]);
+            let inertia_upper =
+                4.0 / 3.0 * m_upper * (com_upper - shoulder).length_squared().max(0.02 * 0.02);
+            let frame = dt.max(1e-4);
+            let damping = (2.0 * w * inertia).min(inertia_upper / frame);
+            let stiffness = (w * w * inertia).min(inertia_upper / (frame * frame));
+            let torque = stiffness * error - damping * rate + hold;
             let cap = human_torque_cap(&c.part_names[upper]);
             let torque = torque.clamp_length_max(cap);
             ctx.add_joint_torque(arm.shoulder, torque)?;

@@ -250,40 +250,42 @@ fn report(prone: &[Trial], supine: &[Trial]) {
 /// Ten forward and ten backward seeded falls (seeds 81 and 82, the ones the phases were
 /// tuned on). The goal (standing, balance taking over, in 9 of 10 within 4 s) is not
 /// reached: the controller gets as far as kneeling tall and holds it until `max_time_s`.
-/// Measured at this commit: forward falls 10 of 10 reach all fours (all within 4 s), 5 kneel
-/// upright and 4 kneel tall; backward falls 5 turn face down, 2 reach all fours, 1 kneels
-/// upright and tall; none kneels within 4 s of lying still. Before the narrowphase fixes of
-/// this commit (hull manifolds that missed their deepest vertex, GJK early-outs that dropped
-/// touching pairs against the ground box) the same seeds gave 6 and 6 forward, 5 all fours
-/// and 2 tall kneels backward: the counts move by a trial or two with any change anywhere in
-/// the simulation (the falls are chaotic), so the assertions are a trial below the measured
-/// counts where there is a trial to spare.
+/// Measured at this commit: forward falls 7 of 10 reach all fours (all within 4 s), 3 kneel
+/// upright and 2 kneel tall; backward falls 7 turn face down, 4 reach all fours, 1 kneels
+/// upright and none tall; none kneels within 4 s of lying still. Two changes of this session
+/// moved the counts: the narrowphase fixes (hull manifolds that missed their deepest vertex,
+/// GJK early-outs that dropped touching pairs against the ground box) and the protective
+/// fall's arm gains bounded by the upper arm's inertia (its arms flailed at 20-45 rad/s in the
+/// air and two falls tripped the step checks' 100 rad/s bound). Before both: forward 10, 6
+/// and 6; backward 6 face down, 5 all fours, 2 tall kneels. The counts move by a trial or
+/// two with any change anywhere in the simulation (the falls are chaotic), so the
+/// assertions are a trial below the measured counts where there is a trial to spare.
 #[test]
 fn get_up_after_seeded_falls() {
     let prone = falls(81, 0.0);
     let supine = falls(82, 180.0);
     report(&prone, &supine);
-    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 9);
-    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 4);
-    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 3);
-    assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 4);
-    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 1);
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 6);
+    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 2);
+    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 1);
+    assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 6);
+    assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 3);
 }
 
 /// The same on seeds 101 and 102, never tuned on: what the sequence does on falls it was not
-/// fitted to. Measured at this commit: forward 10 of 10 reach all fours (9 within 4 s),
-/// 5 kneel upright and 3 kneel tall; backward 9 turn face down, 5 reach all fours and none
-/// kneels (before the narrowphase fixes: forward 9, 6 and 5; backward 6, 3). Asserted: a
-/// trial below.
+/// fitted to. Measured at this commit: forward 9 of 10 reach all fours (8 within 4 s),
+/// 6 kneel upright and 4 kneel tall; backward 8 turn face down, 5 reach all fours, 1 kneels
+/// upright and tall (before this session's narrowphase and protective-fall changes: forward
+/// 9, 6 and 5; backward 6 face down, 3 all fours). Asserted: a trial below.
 #[test]
 fn get_up_after_untuned_seeded_falls() {
     let prone = falls(101, 0.0);
     let supine = falls(102, 180.0);
     report(&prone, &supine);
-    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 9);
-    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 4);
-    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 2);
-    assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 8);
+    assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 8);
+    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 5);
+    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 3);
+    assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 7);
     assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 4);
 }
 
