@@ -887,32 +887,26 @@ fn clip_contact(job: &ClipJob, out: &mut ContactManifold) -> bool {
     // and the manifold then misses the deepest point: a rounded hand 11 mm into the ground
     // was reported 5 mm above it, and chattered there for good.
     let (deepest, _) = incident.support(job.inc_to_ref.inverse_transform_vector(-ref_normal));
-    let mut inc_face = usize::MAX;
-    let mut inc_dot = f32::INFINITY;
+    // (The most anti-parallel face of all is kept as a fallback, not reached for a
+    // well-formed polytope: every vertex is on a face.)
+    let (mut around, mut any) = ((usize::MAX, f32::INFINITY), (0, f32::INFINITY));
     for f in 0..incident.face_count() {
         let d = job
             .inc_to_ref
             .transform_vector(incident.face_normal(f))
             .dot(ref_normal);
-        if d < inc_dot && incident.face_loop(f).contains(&deepest) {
-            inc_dot = d;
-            inc_face = f;
+        if d < any.1 {
+            any = (f, d);
+        }
+        if d < around.1 && incident.face_loop(f).contains(&deepest) {
+            around = (f, d);
         }
     }
-    if inc_face == usize::MAX {
-        // Not reached for a well-formed polytope (every vertex is on a face); keep the old
-        // choice rather than no manifold.
-        for f in 0..incident.face_count() {
-            let d = job
-                .inc_to_ref
-                .transform_vector(incident.face_normal(f))
-                .dot(ref_normal);
-            if d < inc_dot {
-                inc_dot = d;
-                inc_face = f;
-            }
-        }
-    }
+    let inc_face = if around.0 != usize::MAX {
+        around.0
+    } else {
+        any.0
+    };
 
     let mut poly = Polygon::new();
     let inc_loop = incident.face_loop(inc_face);
