@@ -36,7 +36,7 @@ fn despawning_a_separate_heap_leaves_the_rest_bit_identical() {
         ..Settings::default()
     };
     // The far heap's landing trips the step checks' 100 rad/s bound (a hand, step 48, a
-    // known solver defect: `heaps_land_below_the_speed_clamp` in tests/humanoid.rs); what
+    // known solver defect, see `heaps_land_below_the_speed_clamp` in tests/humanoid.rs); what
     // this test checks, the near heap's bits after the far one goes, does not depend on it.
     settings.checks.enabled = false;
     let (near, far) = (placements(0.0), placements(30.0));

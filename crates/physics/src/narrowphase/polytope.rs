@@ -1180,6 +1180,16 @@ mod tests {
         Shape::cuboid(Vec3::new(x, y, z))
     }
 
+    /// A deterministic sequence uniform in [0, 1] from `seed` (xorshift32).
+    fn xorshift(mut state: u32) -> impl FnMut() -> f32 {
+        move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        }
+    }
+
     fn at(x: f32, y: f32, z: f32) -> Pose {
         Pose::from_translation(Vec3::new(x, y, z))
     }
@@ -1351,13 +1361,7 @@ mod tests {
     /// (a shipped hand 11 mm into the ground was reported 5 mm above it).
     #[test]
     fn manifold_keeps_the_deepest_vertex_against_a_floor() {
-        let mut state = 0x9e37_79b9u32;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state as f32 / u32::MAX as f32
-        };
+        let mut next = xorshift(0x9e37_79b9);
         let floor = Shape::cuboid(Vec3::new(100.0, 1.0, 100.0));
         let floor_pose = at(0.0, -1.0, 0.0);
         let pf = Poly::from_shape(&floor).unwrap();
@@ -1418,13 +1422,7 @@ mod tests {
     #[test]
     fn pruned_sat_matches_the_exhaustive_one() {
         // A deterministic point cloud on a squashed ellipsoid: a hull like a limb's.
-        let mut state = 0x2545_f491u32;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state as f32 / u32::MAX as f32
-        };
+        let mut next = xorshift(0x2545_f491);
         let mut cloud = |rx: f32, ry: f32, rz: f32| {
             let points: Vec<Vec3> = (0..200)
                 .map(|_| {
