@@ -10,7 +10,7 @@ use marionette::physics::state_hash;
 /// The hash of the state after the run below, recorded on x86_64 Linux (glibc's libm: the
 /// solver's sines, cosines and square roots come from the platform, so another platform may
 /// differ in the last bits and only checks run-to-run and thread-count equality).
-const EXPECTED: u64 = 0x2c68_35e6_fa96_3285;
+const EXPECTED: u64 = 0x1f96_8259_c6ed_df5c;
 
 /// Two characters of the shipped humanoid with every built-in standing and falling
 /// controller; one is pushed hard enough to fall, the other lightly.

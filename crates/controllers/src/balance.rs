@@ -310,10 +310,10 @@ impl BalanceController {
         let cop = s.support.clamp_inside(cop, p.cop_margin);
         self.commanded_cop = Some(cop);
         // Each loaded foot carries a share of the weight (the lever rule along the line
-        // between the feet) at its own COP: its centre shifted as the whole COP is, kept on
-        // its own sole. The torque across its ankle (on the foot, the joint's child) balances
-        // that ground force about the ankle, as the foot's static equilibrium asks.
-        let shift = cop - centre;
+        // between the feet, at the commanded COP) at its own COP: its sole centre shifted as
+        // the commanded COP is from the centre (below), kept on its sole. The torque across
+        // its ankle (on the foot, the joint's child) balances that ground force about the
+        // ankle, as the foot's static equilibrium asks.
         let mut feet: Vec<(usize, usize, Vec2, crate::state::SupportPolygon)> = Vec::new();
         for &j in &self.ankles {
             let foot = character.joint_parts[j].1;
@@ -333,18 +333,36 @@ impl BalanceController {
             return Ok(());
         }
         let weight = s.mass * g;
-        let shares: Vec<f32> = if feet.len() == 2 {
-            let (c0, c1) = (feet[0].2, feet[1].2);
-            let axis = c1 - c0;
-            let at = if shares_by_com { com } else { cop };
-            let t = if axis.length_squared() > 1e-8 {
-                ((at - c0).dot(axis) / axis.length_squared()).clamp(0.0, 1.0)
+        // The lever rule along the line between the feet, at `at`.
+        let lever = |at: Vec2| -> Vec<f32> {
+            if feet.len() == 2 {
+                let (c0, c1) = (feet[0].2, feet[1].2);
+                let axis = c1 - c0;
+                let t = if axis.length_squared() > 1e-8 {
+                    ((at - c0).dot(axis) / axis.length_squared()).clamp(0.0, 1.0)
+                } else {
+                    0.5
+                };
+                vec![1.0 - t, t]
             } else {
-                0.5
-            };
-            vec![1.0 - t, t]
+                vec![1.0 / feet.len() as f32; feet.len()]
+            }
+        };
+        let shares = lever(if shares_by_com { com } else { cop });
+        let shift = cop - centre;
+        let shift = if feet.len() == 2 {
+            // Along the line between the feet the weight split already carries the COP's
+            // offset: there the shift is taken from the sole centres weighted where the
+            // weight is (the lever rule at the COM), not from the polygon's centre, which
+            // counted it twice. Across that line it stays relative to the polygon's centre:
+            // when a heel lifts off for a frame the polygon shrinks to the toes, and the
+            // relative shift puts the feet's COPs back towards their heels (an absolute COP
+            // there held the heels up, and a pose-tracked clip's inner balance failed on it).
+            let axis = (feet[1].2 - feet[0].2).normalize_or(Vec2::X);
+            let weighted: Vec2 = feet.iter().zip(lever(com)).map(|(f, w)| f.2 * w).sum();
+            axis * (cop - weighted).dot(axis) + axis.perp() * shift.dot(axis.perp())
         } else {
-            vec![1.0 / feet.len() as f32; feet.len()]
+            shift
         };
         for ((j, _, c, sole), share) in feet.into_iter().zip(shares) {
             let foot_cop = sole.clamp_inside(c + shift, p.cop_margin);

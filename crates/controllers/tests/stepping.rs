@@ -128,7 +128,7 @@ fn a_push_past_the_ankle_bound_makes_it_step() {
 /// Stepping recovers pushes the ankles alone cannot, by the push test itself (its protocol:
 /// settle 2 s, 0.2 s at the pelvis, survival judged 3 s later; `scan_past_ns` 10, since
 /// survival with stepping is not monotonic in the impulse). Sideways and backwards it adds at
-/// least 5 N s to balance's figure (measured: +10 to +13.5 N s), and forwards it takes
+/// least 5 N s to balance's figure (measured: +11 to +13.5 N s), and forwards it takes
 /// nothing away. Single hand-made trials proved fragile: a rounding change in the contact
 /// solver turned a backward 32 N s recovery after 1 s of settling into a fall.
 #[test]
