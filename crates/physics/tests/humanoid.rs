@@ -88,12 +88,13 @@ fn resting_humanoid_sleeps() {
 }
 
 /// Three capsule humanoids dropped on each other (the heap of `tests/runtime_changes.rs`, twice,
-/// the second 30 m out) land with every body below 60 rad/s when the solve converges (16
-/// iterations: 33 rad/s at most, at step 48). Known defect, not covered here because it fails
-/// today: at the default settings (one solve and one relax iteration) the same landing spikes a
-/// hand to the solver's 100 rad/s bound (one to three iterations overshoot; without warm
-/// starting 32 rad/s), and the step checks trip on it in debug builds. When the solver is
-/// fixed, drop the `solve_iterations` line below.
+/// the second 30 m out) land at the default settings with every body below 60 rad/s: dropped
+/// 0.6-1.6 m, bodies move at a few m/s, and a hand (~0.1 m) at 60 rad/s already swings its
+/// tip at 6 m/s. Regression test: a wrist forced two radians past its swing limit crossed the
+/// swing-twist singularity at step 48, its twist and swing rows jumped in length (0.37 -> 9.97,
+/// 395 -> 3.5) between substeps, the warm start reapplied the old impulses on them and the far
+/// heap's arm ran at the 100 rad/s clamp from then on (49 rad/s at most since the warm start
+/// is re-expressed on jumping rows, `JointConstraint::carry_angular_impulses`).
 #[test]
 fn heaps_land_below_the_speed_clamp() {
     use marionette_physics::glam::{Quat, Vec3};
@@ -114,12 +115,8 @@ fn heaps_land_below_the_speed_clamp() {
             bodies.extend(h.bodies);
         }
     }
-    let mut settings = Settings {
-        solve_iterations: 16,
-        ..Settings::default()
-    };
-    settings.checks.enabled = false;
-    let mut physics = PhysicsContext::new(settings);
+    // The step checks stay on (debug builds): a body at the clamp fails the step too.
+    let mut physics = PhysicsContext::new(Settings::default());
     let mut fastest = 0.0f32;
     for _ in 0..120 {
         physics.step(&mut world, 1.0 / 60.0).unwrap();
@@ -127,6 +124,6 @@ fn heaps_land_below_the_speed_clamp() {
             fastest = fastest.max(world.get::<&Velocity>(b).unwrap().angular.length());
         }
     }
-    // A limb landing in a heap turns at tens of rad/s at most; the bound is 100.
+    // Tip speed at 60 rad/s is about the fall speed: anything faster is the solver's doing.
     assert!(fastest < 60.0, "a body reached {fastest} rad/s");
 }

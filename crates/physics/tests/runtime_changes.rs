@@ -31,14 +31,10 @@ fn spawn(world: &mut hecs::World, at: &Pose) -> SpawnedHumanoid {
 /// after. The despawn ends the far heap's floor contacts with events.
 #[test]
 fn despawning_a_separate_heap_leaves_the_rest_bit_identical() {
-    let mut settings = Settings {
+    let settings = Settings {
         substeps: 4,
         ..Settings::default()
     };
-    // The far heap's landing trips the step checks' 100 rad/s bound (a hand, step 48, a
-    // known solver defect, see `heaps_land_below_the_speed_clamp` in tests/humanoid.rs); what
-    // this test checks, the near heap's bits after the far one goes, does not depend on it.
-    settings.checks.enabled = false;
     let (near, far) = (placements(0.0), placements(30.0));
     let mut both = hecs::World::new();
     scenes::spawn_ground(&mut both);

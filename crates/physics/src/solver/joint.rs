@@ -333,9 +333,45 @@ impl JointConstraint {
     #[inline(always)]
     fn refresh_geometry(&mut self, a: &SolverBody, b: &SolverBody, refresh: bool) {
         if refresh || !self.geometry_valid {
-            self.geometry = self.geometry(a, b);
+            let geometry = self.geometry(a, b);
+            if self.geometry_valid {
+                self.carry_angular_impulses(&geometry);
+            }
+            self.geometry = geometry;
             self.geometry_valid = true;
             self.drive_rows = [DriveRow::Unknown; 9];
+        }
+    }
+
+    /// Keeps the warm start of the twist, swing and cone rows a world impulse when their rows
+    /// jump between two evaluations. Those rows are not unit vectors: near a swing of 180
+    /// degrees (a limit violated by two radians or more) they stretch like `phi / sin(phi)`
+    /// and turn within a substep, so an accumulated impulse (in row units) reapplied on the
+    /// new row is another torque, measured up to 27 times the old one and a hand at 10^5 rad/s
+    /// inside a step. A row that moved by more than [`ROW_JUMP`] of its length gets the
+    /// component of its old world impulse along the new row; smaller changes keep the
+    /// impulse as it is (the solve corrects the difference, and ordinary motion is unchanged
+    /// bit for bit). Drive impulses are left alone: their force cap bounds them.
+    fn carry_angular_impulses(&mut self, new: &Geometry) {
+        let old = &self.geometry;
+        for k in 0..3 {
+            let Some(f) = reexpress(old.angular_axes[k], new.angular_axes[k]) else {
+                continue;
+            };
+            let acc = &mut self.impulses.angular[k];
+            if self.angular[k].motion == AxisMotion::Locked {
+                acc[0] *= f;
+            } else {
+                // Limit impulses only push: one that turned against its row is dropped.
+                acc[0] = (acc[0] * f).max(0.0);
+                acc[1] = (acc[1] * f).max(0.0);
+            }
+        }
+        if let (Some((old_axis, _)), Some((new_axis, _))) =
+            (self.cone_axis(old), self.cone_axis(new))
+            && let Some(f) = reexpress(old_axis, new_axis)
+        {
+            self.impulses.cone = (self.impulses.cone * f).max(0.0);
         }
     }
 
@@ -944,6 +980,24 @@ fn row_impulse(
     };
     *acc = new;
     sign * (new - old)
+}
+
+/// Relative change of an angular row between two evaluations (of its longer length) beyond
+/// which its accumulated impulse is re-expressed on the new row (see
+/// `JointConstraint::carry_angular_impulses`). In ordinary motion a row moves by a few
+/// percent per substep; crossing the swing singularity it stretches or turns by 2 to 100 times.
+const ROW_JUMP: f32 = 0.25;
+
+/// The factor taking an impulse along `old` to the component of that world impulse along
+/// `new` (`old . new / |new|^2`), when the row jumped by more than [`ROW_JUMP`]; `None` when
+/// it did not. `|f new| <= |old|`, so repeated re-expression never grows the torque.
+#[inline(always)]
+fn reexpress(old: Vec3A, new: Vec3A) -> Option<f32> {
+    let (old2, new2) = (old.length_squared(), new.length_squared());
+    if (new - old).length_squared() <= ROW_JUMP * ROW_JUMP * old2.max(new2) {
+        return None;
+    }
+    Some(if new2 > 0.0 { old.dot(new) / new2 } else { 0.0 })
 }
 
 /// Squared length below which an angular row is degenerate and skipped.
