@@ -174,6 +174,8 @@ struct Geometry {
     frame_a_rotation: Quat,
     /// Relative rotation of frame B in frame A.
     relative: Quat,
+    /// Cosine of the swing angle (B's X axis against A's).
+    swing_cos: f32,
 }
 
 /// Which accumulated impulses a warm start applies.
@@ -334,7 +336,10 @@ impl JointConstraint {
     fn refresh_geometry(&mut self, a: &SolverBody, b: &SolverBody, refresh: bool) {
         if refresh || !self.geometry_valid {
             let geometry = self.geometry(a, b);
-            if self.geometry_valid {
+            // Rows only jump near the swing singularity: elsewhere nothing to check.
+            if self.geometry_valid
+                && self.geometry.swing_cos.min(geometry.swing_cos) < JUMPY_SWING_COS
+            {
                 self.carry_angular_impulses(&geometry);
             }
             self.geometry = geometry;
@@ -344,14 +349,15 @@ impl JointConstraint {
     }
 
     /// Keeps the warm start of the twist, swing and cone rows a world impulse when their rows
-    /// jump between two evaluations. Those rows are not unit vectors: near a swing of 180
-    /// degrees (a limit violated by two radians or more) they stretch like `phi / sin(phi)`
-    /// and turn within a substep, so an accumulated impulse (in row units) reapplied on the
-    /// new row is another torque, measured up to 27 times the old one and a hand at 10^5 rad/s
-    /// inside a step. A row that moved by more than [`ROW_JUMP`] of its length gets the
-    /// component of its old world impulse along the new row; smaller changes keep the
-    /// impulse as it is (the solve corrects the difference, and ordinary motion is unchanged
-    /// bit for bit). Drive impulses are left alone: their force cap bounds them.
+    /// jump between two evaluations (checked only with a swing beyond [`JUMPY_SWING_COS`]).
+    /// Those rows are not unit vectors: near a swing of 180 degrees (a limit violated by two
+    /// radians or more) they stretch like `phi / sin(phi)` and turn within a substep, so an
+    /// accumulated impulse (in row units) reapplied on the new row is another torque, measured
+    /// up to 27 times the old one and a hand at 10^5 rad/s inside a step. A row that moved by
+    /// more than [`ROW_JUMP`] of its length gets the component of its old world impulse along
+    /// the new row; smaller changes keep the impulse as it is (the solve corrects the
+    /// difference, and ordinary motion is unchanged bit for bit). Drive impulses are left
+    /// alone: their force cap bounds them.
     fn carry_angular_impulses(&mut self, new: &Geometry) {
         let old = &self.geometry;
         for k in 0..3 {
@@ -421,6 +427,7 @@ impl JointConstraint {
             rotation_error,
             frame_a_rotation: qa,
             relative,
+            swing_cos: b_axis.x,
         }
     }
 
@@ -984,9 +991,13 @@ fn row_impulse(
 
 /// Relative change of an angular row between two evaluations (of its longer length) beyond
 /// which its accumulated impulse is re-expressed on the new row (see
-/// `JointConstraint::carry_angular_impulses`). In ordinary motion a row moves by a few
-/// percent per substep; crossing the swing singularity it stretches or turns by 2 to 100 times.
+/// `JointConstraint::carry_angular_impulses`). Ordinary scenes (the determinism scene,
+/// pile160) never reach it; crossing the swing singularity a row changes 2 to 100 times over.
 const ROW_JUMP: f32 = 0.25;
+
+/// Cosine of the swing (2 rad, 115 degrees) beyond which the twist and swing rows are more
+/// than twice as long as at rest and grow fast: only there can they jump within a substep.
+const JUMPY_SWING_COS: f32 = -0.416;
 
 /// The factor taking an impulse along `old` to the component of that world impulse along
 /// `new` (`old . new / |new|^2`), when the row jumped by more than [`ROW_JUMP`]; `None` when
