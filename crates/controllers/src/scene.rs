@@ -25,6 +25,12 @@
 //! gravity_scale = 1.0           # optional: gravity on its bodies
 //! time_scale = 1.0              # optional: its time runs this many times the world's
 //! mass_conditioning = 4.0       # optional: largest mass ratio its joints see (off if absent)
+//! [[character.pushes]]          # optional: a push at a time of the scene
+//! at = 2.0                      # start (s)
+//! body = "pelvis"               # default pelvis
+//! direction_deg = 90.0          # from its facing, counter-clockwise seen from above
+//! impulse_ns = 20.0
+//! duration = 0.2                # default 0.2 s
 //! [[character.controllers]]
 //! name = "ragdoll"              # the first listed is the default (the supervisor's fallback)
 //! [[character.controllers]]
@@ -47,7 +53,7 @@ use crate::character::Character;
 use crate::controller::Goal;
 use crate::error::ControllerError;
 use crate::registry::ControllerRegistry;
-use crate::sim::{DEFAULT_DT, Simulation, character_settings};
+use crate::sim::{DEFAULT_DT, Push, Simulation, character_settings};
 use crate::supervisor::{Supervisor, SupervisorConfig};
 
 /// A parsed scene file.
@@ -209,6 +215,37 @@ pub struct CharacterSection {
     /// Mass-ratio conditioning: the largest mass ratio its joints see (off when absent; see
     /// [`Character::set_mass_conditioning`]).
     pub mass_conditioning: Option<f32>,
+    /// Pushes scheduled on it, in scene time.
+    #[serde(default)]
+    pub pushes: Vec<PushSection>,
+}
+
+/// One `[[character.pushes]]` entry: a push at a time of the scene (see [`Push`]).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushSection {
+    /// Start (s of simulated time from the scene's start).
+    pub at: f32,
+    /// The body pushed (canonical part name); the pelvis by default.
+    #[serde(default = "default_push_body")]
+    pub body: String,
+    /// Direction (degrees from the character's facing, counter-clockwise seen from above; 90
+    /// is its left); 0 by default.
+    #[serde(default)]
+    pub direction_deg: f32,
+    /// Impulse (N s).
+    pub impulse_ns: f32,
+    /// Duration (s); 0.2 by default, as the push test's.
+    #[serde(default = "default_push_duration")]
+    pub duration: f32,
+}
+
+fn default_push_body() -> String {
+    "pelvis".to_owned()
+}
+
+fn default_push_duration() -> f32 {
+    0.2
 }
 
 fn default_one() -> f32 {
@@ -367,6 +404,7 @@ impl SceneFile {
                 gravity_scale: 1.0,
                 time_scale: 1.0,
                 mass_conditioning: None,
+                pushes: Vec::new(),
             }],
             base: PathBuf::new(),
         }
@@ -541,6 +579,17 @@ impl SceneFile {
             sim.set_time_scale(i, c.time_scale).map_err(context)?;
             sim.set_mass_conditioning(i, c.mass_conditioning)
                 .map_err(context)?;
+            for (k, p) in c.pushes.iter().enumerate() {
+                let push = Push {
+                    start: p.at,
+                    body: p.body.clone(),
+                    direction_deg: p.direction_deg,
+                    impulse_ns: p.impulse_ns,
+                    duration: p.duration,
+                };
+                sim.add_push(i, push)
+                    .map_err(|e| context(ControllerError::config(format!("push {k}: {e}"))))?;
+            }
             models.push((skinned, settings));
         }
         Ok((sim, models))

@@ -464,3 +464,86 @@ fn a_step_check_names_the_character_and_part() {
         other => panic!("expected a body check, got {other:?}"),
     }
 }
+
+/// Pushes in a scene file are the same pushes as `Simulation::add_push` from code (the state
+/// after them is bit-identical); bad ones are refused with the character and the push named.
+#[test]
+fn pushes_from_a_scene_file() {
+    use marionette_controllers::{ControllerRegistry, Push, SceneFile};
+    let registry = ControllerRegistry::with_builtins();
+    let scene = |pushes: &str| {
+        format!(
+            "[floor]\n[[character]]\nname = \"hero\"\nmodel = \"humanoid\"\n\
+             [[character.controllers]]\nname = \"ragdoll\"\n\
+             [[character.controllers]]\nname = \"balance\"\n{pushes}"
+        )
+    };
+    let path = std::path::Path::new("scene.toml");
+    let text = scene(
+        "[[character.pushes]]\nat = 0.5\ndirection_deg = 90.0\nimpulse_ns = 60.0\n\
+         [[character.pushes]]\nat = 0.8\nbody = \"chest\"\nimpulse_ns = 10.0\nduration = 0.1\n",
+    );
+    let mut from_file = SceneFile::from_toml_str(&text, path)
+        .unwrap()
+        .build(&registry)
+        .unwrap();
+    let mut from_code = SceneFile::from_toml_str(&scene(""), path)
+        .unwrap()
+        .build(&registry)
+        .unwrap();
+    for (start, body, direction_deg, impulse_ns, duration) in [
+        (0.5, "pelvis", 90.0, 60.0, 0.2),
+        (0.8, "chest", 0.0, 10.0, 0.1),
+    ] {
+        let push = Push {
+            start,
+            body: body.into(),
+            direction_deg,
+            impulse_ns,
+            duration,
+        };
+        from_code.add_push(0, push).unwrap();
+    }
+    let pelvis = from_file
+        .supervisor(0)
+        .unwrap()
+        .character()
+        .part("pelvis")
+        .unwrap();
+    let speed = |sim: &marionette_controllers::Simulation| {
+        let e = sim.supervisor(0).unwrap().character().bodies[pelvis];
+        sim.world.get::<&Velocity>(e).unwrap().linear
+    };
+    from_file.run_for(0.5).unwrap();
+    let before = speed(&from_file);
+    from_file.run_for(0.7).unwrap();
+    from_code.run_for(1.2).unwrap();
+    // 60 N s on a 70 kg body: the pelvis is well under way, and both runs are the same.
+    assert!((speed(&from_file) - before).length() > 0.3);
+    assert_eq!(
+        from_file.supervisor(0).unwrap().state().state_vector(),
+        from_code.supervisor(0).unwrap().state().state_vector()
+    );
+    for bad in [
+        "[[character.pushes]]\nat = 1.0\nimpulse_ns = -5.0\n",
+        "[[character.pushes]]\nat = 1.0\nimpulse_ns = 5.0\nbody = \"tail\"\n",
+        "[[character.pushes]]\nat = -1.0\nimpulse_ns = 5.0\n",
+        "[[character.pushes]]\nat = 1.0\nimpulse_ns = 5.0\nduration = 0.0\n",
+    ] {
+        let err = SceneFile::from_toml_str(&scene(bad), path)
+            .unwrap()
+            .build(&registry)
+            .err()
+            .expect("a bad push must be refused");
+        assert!(err.to_string().contains("hero"), "{bad}: {err}");
+        assert!(err.to_string().contains("push 0"), "{bad}: {err}");
+    }
+    // An unknown field and a missing impulse are refused by the parser, with the file named.
+    for bad in [
+        "[[character.pushes]]\nat = 1.0\nimpulse_ns = 5.0\nforce = 3.0\n",
+        "[[character.pushes]]\nat = 1.0\n",
+    ] {
+        let err = SceneFile::from_toml_str(&scene(bad), path).unwrap_err();
+        assert!(err.to_string().contains("scene.toml"), "{bad}: {err}");
+    }
+}
