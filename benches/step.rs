@@ -15,7 +15,10 @@
 //! - `crowd/N` (N = 50, 100, 200, 500, 1000): one frame of N shipped humanoids standing and
 //!   balancing on a 2 m grid at the character settings (12 substeps), islands solved in
 //!   parallel on the global rayon pool; `crowd_serial/500` the same on one thread. Restored
-//!   every 60 frames like the stance.
+//!   every 60 frames like the stance; each character is pushed once in every such second, at
+//!   a seeded random time and in a random direction, at the pelvis with 15 N s over 0.2 s
+//!   (below balance's weakest direction, 21.5 N s: every character recovers with its ankles).
+//!   The pushes belong to the snapshot, so every second timed holds all of them.
 //! - `pile160_step`: pile160 L at 4 substeps after 100 steps, while the ragdolls are landing.
 //!   Criterion times consecutive steps, so the samples span roughly steps 100 to 400 of the
 //!   pile; `cargo bench -p marionette-peers` times the whole 500-step run step by step.
@@ -67,12 +70,27 @@ fn box_stack_10(c: &mut Criterion) {
     bench_steps(c, "box_stack_10", &mut scene);
 }
 
+/// The impulse of the crowd's pushes (N s): within what balance holds in every direction.
+const CROWD_PUSH_NS: f32 = 15.0;
+
+/// splitmix64 in [0, 1): seeded push times and directions.
+fn unit(state: &mut u64) -> f32 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 40) as f32 / (1u64 << 24) as f32
+}
+
 /// Builds `count` shipped humanoids on a 2 m grid under ragdoll + balance at `substeps`, lets
-/// them settle for 1 s and returns the simulation with its snapshot.
+/// them settle for 1 s and returns the simulation with its snapshot; with `pushed`, each
+/// character has one push scheduled in the second after the snapshot (see the module docs).
 fn standing_crowd(
     count: usize,
     substeps: u32,
     parallel: bool,
+    pushed: bool,
     name: &str,
 ) -> (
     marionette::controllers::Simulation,
@@ -99,6 +117,23 @@ fn standing_crowd(
     sim.physics.settings.parallel = parallel;
     if let Err(e) = sim.run_for(1.0) {
         panic!("{name}: setup failed: {e}");
+    }
+    if pushed {
+        let mut seed = 0x5eed_u64 ^ count as u64;
+        let t0 = sim.time;
+        for k in 0..count {
+            // Over by the end of the timed second: starts in [0.05, 0.75) s.
+            let push = marionette::controllers::Push {
+                start: t0 + 0.05 + 0.7 * unit(&mut seed),
+                body: "pelvis".into(),
+                direction_deg: 360.0 * unit(&mut seed),
+                impulse_ns: CROWD_PUSH_NS,
+                duration: 0.2,
+            };
+            if let Err(e) = sim.add_push(k, push) {
+                panic!("{name}: push failed: {e}");
+            }
+        }
     }
     let snapshot = match sim.snapshot() {
         Ok(s) => s,
@@ -138,7 +173,7 @@ fn bench_frames(
 /// One supervised frame of the shipped humanoid standing, at `substeps`.
 fn supervised_stance(c: &mut Criterion, substeps: u32) {
     let name = format!("supervised_stance_{substeps}");
-    let (mut sim, snapshot) = standing_crowd(1, substeps, false, &name);
+    let (mut sim, snapshot) = standing_crowd(1, substeps, false, false, &name);
     c.bench_function(&name, |b| bench_frames(b, &mut sim, &snapshot, 120, &name));
 }
 
@@ -146,14 +181,14 @@ fn crowd(c: &mut Criterion) {
     let mut group = c.benchmark_group("crowd");
     for count in [50usize, 100, 200, 500, 1000] {
         let name = format!("crowd/{count}");
-        let (mut sim, snapshot) = standing_crowd(count, 12, true, &name);
+        let (mut sim, snapshot) = standing_crowd(count, 12, true, true, &name);
         group.bench_function(count.to_string(), |b| {
             bench_frames(b, &mut sim, &snapshot, 60, &name)
         });
     }
     group.finish();
     let mut group = c.benchmark_group("crowd_serial");
-    let (mut sim, snapshot) = standing_crowd(500, 12, false, "crowd_serial/500");
+    let (mut sim, snapshot) = standing_crowd(500, 12, false, true, "crowd_serial/500");
     group.bench_function("500", |b| {
         bench_frames(b, &mut sim, &snapshot, 60, "crowd_serial/500")
     });

@@ -113,7 +113,7 @@ where
         * 1.1;
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            "Crowd: median frame time (criterion), standing and balancing, 12 substeps",
+            "Crowd: median frame time (criterion), balancing, each pushed once a second, 12 substeps",
             ("sans-serif", 18),
         )
         .margin(16)

@@ -193,11 +193,13 @@ pub struct FrameTiming {
     pub physics: f32,
 }
 
-/// A saved [`Simulation`]: physics state, supervisors and time.
+/// A saved [`Simulation`]: physics state, supervisors, time and scheduled pushes.
 pub struct SimulationSnapshot {
     physics: PhysicsSnapshot,
     supervisors: Vec<Supervisor>,
     time: f32,
+    /// The pushes scheduled and not yet over when it was taken (a scene's own pushes).
+    pushes: Vec<ScheduledPush>,
 }
 
 impl Simulation {
@@ -620,8 +622,8 @@ impl Simulation {
         Ok(())
     }
 
-    /// Saves the physics state, every supervisor and the time. Errors: a controller that
-    /// cannot be copied.
+    /// Saves the physics state, every supervisor, the time and the pushes still to come or
+    /// under way. Errors: a controller that cannot be copied.
     pub fn snapshot(&self) -> Result<SimulationSnapshot, ControllerError> {
         let mut supervisors = Vec::with_capacity(self.characters.len());
         for i in 0..self.characters.len() {
@@ -631,18 +633,20 @@ impl Simulation {
             physics: self.physics.snapshot(&self.world),
             supervisors,
             time: self.time,
+            pushes: self.pushes.clone(),
         })
     }
 
-    /// Restores a snapshot of this simulation (pushes are cleared): the run continues
-    /// bit-identically to the one the snapshot was taken from.
+    /// Restores a snapshot of this simulation, its pushes included (pushes added since are
+    /// dropped): the run continues bit-identically to the one the snapshot was taken from,
+    /// scheduled pushes and all.
     pub fn restore(&mut self, snapshot: &SimulationSnapshot) -> Result<(), ControllerError> {
         self.physics.restore(&mut self.world, &snapshot.physics)?;
         for (i, s) in snapshot.supervisors.iter().enumerate() {
             *self.supervisor_mut(i)? = s.try_clone()?;
         }
         self.time = snapshot.time;
-        self.pushes.clear();
+        self.pushes.clone_from(&snapshot.pushes);
         self.events.clear();
         self.switches_seen = snapshot
             .supervisors

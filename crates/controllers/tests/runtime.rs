@@ -466,7 +466,8 @@ fn a_step_check_names_the_character_and_part() {
 }
 
 /// Pushes in a scene file are the same pushes as `Simulation::add_push` from code (the state
-/// after them is bit-identical); bad ones are refused with the character and the push named.
+/// after them is bit-identical), a snapshot keeps them, and bad ones are refused with the
+/// character and the push named.
 #[test]
 fn pushes_from_a_scene_file() {
     use marionette_controllers::{ControllerRegistry, Push, SceneFile};
@@ -524,6 +525,28 @@ fn pushes_from_a_scene_file() {
         from_file.supervisor(0).unwrap().state().state_vector(),
         from_code.supervisor(0).unwrap().state().state_vector()
     );
+    // A snapshot keeps the pushes still to come: restored, the run repeats them to the bit;
+    // a push added after the snapshot is dropped by the restore.
+    let mut sim = SceneFile::from_toml_str(&text, path)
+        .unwrap()
+        .build(&registry)
+        .unwrap();
+    sim.run_for(0.3).unwrap();
+    let snapshot = sim.snapshot().unwrap();
+    sim.run_for(0.9).unwrap();
+    let first = marionette_physics::state_hash(&sim.world);
+    sim.restore(&snapshot).unwrap();
+    assert_eq!(sim.pending_pushes(), 2);
+    sim.run_for(0.9).unwrap();
+    assert_eq!(marionette_physics::state_hash(&sim.world), first);
+    sim.restore(&snapshot).unwrap();
+    sim.add_push(0, "0.4:pelvis:180:30:0.2".parse().unwrap())
+        .unwrap();
+    assert_eq!(sim.pending_pushes(), 3);
+    sim.restore(&snapshot).unwrap();
+    assert_eq!(sim.pending_pushes(), 2);
+    sim.run_for(0.9).unwrap();
+    assert_eq!(marionette_physics::state_hash(&sim.world), first);
     for bad in [
         "[[character.pushes]]\nat = 1.0\nimpulse_ns = -5.0\n",
         "[[character.pushes]]\nat = 1.0\nimpulse_ns = 5.0\nbody = \"tail\"\n",

@@ -254,7 +254,8 @@ impl ViewerSession {
         self.load(self.source.clone())
     }
 
-    /// Back to the start of what is loaded (pushes cleared), without reading any file.
+    /// Back to the start of what is loaded, without reading any file: the pushes made since
+    /// are dropped, a scene's own scheduled pushes come again.
     pub fn reset(&mut self) -> Result<(), ViewerError> {
         let result = match &self.initial {
             Some(s) => self.sim.restore(s).map_err(ViewerError::from),

@@ -306,6 +306,45 @@ fn playground_has_two_characters_and_obj_scenery() {
     assert_eq!(view.bids.len(), 2);
 }
 
+/// The story scene plays in the viewer with its scheduled pushes: the sideways push at 8 s
+/// makes the humanoid step, and a reset plays the same story again, to the bit.
+#[test]
+fn the_story_scene_plays_and_replays_after_a_reset() {
+    let mut session =
+        ViewerSession::open(Source::from_arg(scene_path("story.toml").to_str().unwrap())).unwrap();
+    assert_eq!(
+        session.sim.supervisor(0).unwrap().names(),
+        [
+            "ragdoll",
+            "balance",
+            "stepping",
+            "protective_fall",
+            "get_up"
+        ]
+    );
+    assert_eq!(session.sim.pending_pushes(), 4);
+    session.run_frames(9 * 60);
+    let stepped = |s: &ViewerSession| {
+        s.sim
+            .supervisor(0)
+            .unwrap()
+            .timeline()
+            .switches
+            .iter()
+            .any(|r| r.winner == "stepping")
+    };
+    assert!(stepped(&session));
+    let at_9 = state_hash(&session.sim.world);
+    session.reset().unwrap();
+    assert_eq!(session.sim.pending_pushes(), 4);
+    session.run_frames(9 * 60);
+    assert_eq!(
+        state_hash(&session.sim.world),
+        at_9,
+        "the story changed on reset"
+    );
+}
+
 /// The panels run on a headless egui context: they draw, leave the left of the window to
 /// the scene, and show live bids of every controller.
 #[test]
