@@ -19,6 +19,7 @@
 //!   a seeded random time and in a random direction, at the pelvis with 15 N s over 0.2 s
 //!   (below balance's weakest direction, 21.5 N s: every character recovers with its ankles).
 //!   The pushes belong to the snapshot, so every second timed holds all of them.
+//!   `crowd_8_substeps/500`: the 500 at 8 substeps, the cheaper setting a crowd can use.
 //! - `pile160_step`: pile160 L at 4 substeps after 100 steps, while the ragdolls are landing.
 //!   Criterion times consecutive steps, so the samples span roughly steps 100 to 400 of the
 //!   pile; `cargo bench -p marionette-peers` times the whole 500-step run step by step.
@@ -186,6 +187,14 @@ fn crowd(c: &mut Criterion) {
             bench_frames(b, &mut sim, &snapshot, 60, &name)
         });
     }
+    group.finish();
+    // The cheaper setting a quiet crowd can use (measured: quiet stance as still as at 12
+    // substeps, the push test 0-3.5 N s lower per direction; ARCHITECTURE.md).
+    let mut group = c.benchmark_group("crowd_8_substeps");
+    let (mut sim, snapshot) = standing_crowd(500, 8, true, true, "crowd_8_substeps/500");
+    group.bench_function("500", |b| {
+        bench_frames(b, &mut sim, &snapshot, 60, "crowd_8_substeps/500")
+    });
     group.finish();
     let mut group = c.benchmark_group("crowd_serial");
     let (mut sim, snapshot) = standing_crowd(500, 12, false, true, "crowd_serial/500");
