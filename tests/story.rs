@@ -27,17 +27,19 @@ const SECONDS: f32 = 30.0;
 struct Story {
     /// (time, previous, winner) of every switch.
     switches: Vec<(f32, String, String)>,
-    /// Times a body other than a foot first touched the ground in each act's window.
+    /// The scene's push times (s), in order.
+    pushes: Vec<f32>,
+    /// When and which body other than a foot first touched the ground.
     first_non_foot_contact: Option<(f32, String)>,
-    /// Largest distance a foot moved horizontally before 8 s (m).
+    /// Largest distance a foot moved horizontally before the third push (m).
     feet_drift_before_step: f32,
-    /// Largest horizontal distance a foot moved between 8 s and 13 s (m).
+    /// Largest horizontal distance a foot moved between the third and the fourth push (m).
     step_length: f32,
-    /// A foot was off the ground between 8 s and 13 s.
+    /// A foot was off the ground between the third and the fourth push.
     foot_lifted: bool,
-    /// First time a hand touched the ground after 13 s.
+    /// First time a hand touched the ground after the fourth push.
     hands_down: Option<f32>,
-    /// First time the chest, head or spine touched the ground after 13 s.
+    /// First time the chest, head or spine touched the ground after the fourth push.
     trunk_down: Option<f32>,
     /// After get_up took the body: the trunk off the ground with hands and knees under it.
     all_fours: Option<f32>,
@@ -53,10 +55,12 @@ struct Story {
 
 fn run() -> Story {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenes/story.toml");
-    let mut sim: Simulation = SceneFile::load(path)
-        .unwrap()
-        .build(&ControllerRegistry::with_builtins())
-        .unwrap();
+    let scene = SceneFile::load(path).unwrap();
+    let pushes: Vec<f32> = scene.characters[0].pushes.iter().map(|p| p.at).collect();
+    assert_eq!(pushes.len(), 4, "the story has four pushes");
+    assert!(pushes.windows(2).all(|w| w[0] < w[1]));
+    let (step_push, fall_push) = (pushes[2], pushes[3]);
+    let mut sim: Simulation = scene.build(&ControllerRegistry::with_builtins()).unwrap();
     let (feet, hands, trunk, head) = {
         let sup = sim.supervisor(0).unwrap();
         let c = sup.character();
@@ -69,7 +73,8 @@ fn run() -> Story {
         )
     };
     let mut story = Story {
-        com_speed_before: vec![0.0; 4],
+        com_speed_before: vec![0.0; pushes.len()],
+        pushes: pushes.clone(),
         ..Default::default()
     };
     // The state is first read in the first step.
@@ -81,7 +86,6 @@ fn run() -> Story {
     };
     let mut feet_before_step = feet_at_start.clone();
     let mut get_up_at: Option<f32> = None;
-    let pushes = [2.0, 5.0, 8.0, 13.0];
     for frame in 1..(SECONDS * 60.0) as usize {
         sim.step().unwrap();
         let t = sim.time;
@@ -115,14 +119,14 @@ fn run() -> Story {
         }
         let horizontal =
             |a: glam::Vec3, b: glam::Vec3| glam::Vec2::new(a.x - b.x, a.z - b.z).length();
-        if t < 8.0 {
+        if t < step_push {
             for (i, &f) in feet.iter().enumerate() {
                 story.feet_drift_before_step = story
                     .feet_drift_before_step
                     .max(horizontal(s.body_coms[f], feet_at_start[i]));
             }
             feet_before_step = feet.iter().map(|&f| s.body_coms[f]).collect();
-        } else if t < 13.0 {
+        } else if t < fall_push {
             for (i, &f) in feet.iter().enumerate() {
                 story.step_length = story
                     .step_length
@@ -187,8 +191,14 @@ fn the_story_scene_plays_out() {
     // Act 1: balance from the first frame to the third push; the two pushes it holds with
     // its ankles leave the feet where they are (a step moves a foot by 0.1 m or more; the
     // feet rock and slide by millimetres) and nothing but the feet touches the ground.
+    let [_, _, step_push, fall_push] = story.pushes[..] else {
+        unreachable!("four pushes, checked in run")
+    };
+    let second = |t: f32| t as usize;
     assert!(
-        story.active_each_second[..8].iter().all(|a| a == "balance"),
+        story.active_each_second[..second(step_push)]
+            .iter()
+            .all(|a| a == "balance"),
         "{:?}\n{timeline}",
         story.active_each_second
     );
@@ -202,26 +212,27 @@ fn the_story_scene_plays_out() {
     // Act 2: the third push makes balance give up and stepping take over within a second;
     // a foot leaves the ground and lands at least 0.1 m away, and stepping hands back to
     // balance, which holds the body until the last push, with nothing but the feet touching.
-    let stepped = switch_to(&story, "stepping", 8.0).expect(&timeline);
+    let stepped = switch_to(&story, "stepping", step_push).expect(&timeline);
     let (t, from, _) = &story.switches[stepped];
-    assert!(*t < 9.0 && from == "balance", "{timeline}");
+    assert!(*t < step_push + 1.0 && from == "balance", "{timeline}");
     assert!(story.foot_lifted && story.step_length > 0.1, "{story:?}");
-    let back = switch_to(&story, "balance", 8.0).expect(&timeline);
+    let back = switch_to(&story, "balance", step_push).expect(&timeline);
     assert!(
-        back == stepped + 1 && story.switches[back].0 < 12.0,
+        back == stepped + 1 && story.switches[back].0 < fall_push - 1.0,
         "{timeline}"
     );
-    assert_eq!(story.active_each_second[11], "balance");
-    assert_eq!(story.active_each_second[12], "balance");
+    // Still on balance over the last second before the fourth push.
+    assert_eq!(story.active_each_second[second(fall_push) - 2], "balance");
+    assert_eq!(story.active_each_second[second(fall_push) - 1], "balance");
     let first_contact = story
         .first_non_foot_contact
         .as_ref()
         .expect("it never fell");
-    assert!(first_contact.0 > 13.0, "{first_contact:?}");
+    assert!(first_contact.0 > fall_push, "{first_contact:?}");
 
     // Act 3: the last push fells it; the protective fall holds the body as it goes down, and
     // the hands touch the ground before the chest, the spine or the head.
-    let fall = switch_to(&story, "protective_fall", 13.0).expect(&timeline);
+    let fall = switch_to(&story, "protective_fall", fall_push).expect(&timeline);
     let hands = story
         .hands_down
         .expect("the hands never touched the ground");
@@ -232,7 +243,7 @@ fn the_story_scene_plays_out() {
     // Act 4: get-up takes the body from the protective fall once it lies still, lifts the
     // trunk onto hands and knees and kneels up tall (the head above 1.1 m: sitting on the
     // heels it is at 0.95-1.05 m, up on the knees 1.13-1.17 m). Standing again is not built.
-    let get_up = switch_to(&story, "get_up", 13.0).expect(&timeline);
+    let get_up = switch_to(&story, "get_up", fall_push).expect(&timeline);
     assert_eq!(get_up, fall + 1, "{timeline}");
     assert!(story.all_fours.is_some(), "{story:?}");
     assert!(story.max_head_after_get_up > 1.1, "{story:?}");
