@@ -74,6 +74,16 @@ pub struct BalanceParams {
     pub max_ankle_torque: f32,
     /// Damping of the ankle drives (N m s / rad).
     pub ankle_damping: f32,
+    /// Feet whose sole centres are farther apart than this (m) are a split stance (a quiet
+    /// stance's are 0.18 m apart, a recovery step's 0.45-0.8 m): the COM is brought onto the
+    /// line between the soles' centres, where it is along it (balance's own target) or where
+    /// the caller's centre is along it (stepping's held point), instead of to the contact
+    /// polygon's centre. That centre lies off the line when a heel or an edge lifts, and the
+    /// COM pulled there left the band over the trailing foot (measured: forward 40 N s after
+    /// a step fell at 2 s; with the line it stands). 0.3; infinite or not positive: off.
+    /// Push test with every strategy, 0.3 against off: 45 degrees 35 -> 46 N s, 90: 36.5 ->
+    /// 39, 180: 40 -> 40.5, 270: 38.5 -> 39, the rest unchanged; 0.3-0.45 give the same.
+    pub split_stance_distance: f32,
 }
 
 impl Default for BalanceParams {
@@ -94,6 +104,7 @@ impl Default for BalanceParams {
             cop_margin: 0.01,
             max_ankle_torque: 150.0,
             ankle_damping: 20.0,
+            split_stance_distance: 0.3,
         }
     }
 }
@@ -296,11 +307,37 @@ impl BalanceController {
         } else {
             self.beyond_since = None;
         }
-        let Some(centre) = centre.or_else(|| s.support.centre()) else {
+        let own_centre = centre.is_none();
+        let Some(mut centre) = centre.or_else(|| s.support.centre()) else {
             self.commanded_cop = None;
             return Ok(());
         };
         let com = Vec2::new(s.com.x, s.com.z);
+        if p.split_stance_distance.is_finite() && p.split_stance_distance > 0.0 {
+            let soles: Vec<Vec2> = self
+                .ankles
+                .iter()
+                .filter_map(|&j| {
+                    let foot = character.joint_parts[j].1;
+                    let i = character.feet.iter().position(|&f| f == foot)?;
+                    if !s.feet_on_ground[i] || lifted == Some(i) {
+                        return None;
+                    }
+                    sole_polygon(&character.foot_soles[i], &s.body_poses[foot])
+                        .and_then(|p| p.centre())
+                })
+                .collect();
+            if let [c0, c1] = soles[..] {
+                let axis = c1 - c0;
+                if axis.length() > p.split_stance_distance {
+                    // Balance's own target keeps the COM where it is along the line; a
+                    // caller's (stepping's held point) keeps its own place along it.
+                    let along = if own_centre { com } else { centre };
+                    let t = ((along - c0).dot(axis) / axis.length_squared()).clamp(0.2, 0.8);
+                    centre = c0 + axis * t;
+                }
+            }
+        }
         let vel = Vec2::new(s.com_velocity.x, s.com_velocity.z);
         let w_c = std::f32::consts::TAU * p.com_hertz;
         let (kp, kd) = (w_c * w_c, 2.0 * p.com_damping_ratio * w_c);
@@ -332,6 +369,7 @@ impl BalanceController {
         if feet.is_empty() {
             return Ok(());
         }
+
         let weight = s.mass * g;
         // The lever rule along the line between the feet, at `at`.
         let lever = |at: Vec2| -> Vec<f32> {

@@ -50,12 +50,13 @@
 //! - **Deactivate** resets every drive of the character (its own and the inner balance's).
 //!
 //! Measured with the push test (0.2 s at the pelvis, `--scan-past 10`), ankle-only balance
-//! -> with stepping: 90 deg 25.5 -> 36.5 N s, 135 deg 21.5 -> 24, 180 deg 28.5 -> 40,
-//! 270 deg 25 -> 38.5; 0, 45, 225 and 315 deg unchanged (27.5, 35, 22, 35.5). Not reached:
-//! the 45 N s in every direction. What still fails: after a long step the two feet
-//! make a thin slanted polygon that the COM leaves sideways, a foot the COM has left lifts
-//! off by itself (held as a strut by its posture drives), and the closing step sets the COM
-//! moving again.
+//! -> with stepping: 45 deg 35 -> 46 N s, 90 deg 25.5 -> 39, 135 deg 21.5 -> 24, 180 deg
+//! 28.5 -> 40.5, 270 deg 25 -> 39; 0, 225 and 315 deg unchanged (27.5, 22, 35.5). The inner
+//! balance holds a split stance by the line between the soles
+//! (`BalanceParams::split_stance_distance`). Not reached: the 45 N s in every
+//! direction. What still fails: a trailing foot the COM has left lifts off by itself (its
+//! leg straight, held as a strut by its posture drives), the body on the front foot alone
+//! falls over the trailing side, and the closing step sets the COM moving again.
 
 use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{Joint, OrientationDrive, Pose, Spring};

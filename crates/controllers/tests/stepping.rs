@@ -128,7 +128,7 @@ fn a_push_past_the_ankle_bound_makes_it_step() {
 /// Stepping recovers pushes the ankles alone cannot, by the push test itself (its protocol:
 /// settle 2 s, 0.2 s at the pelvis, survival judged 3 s later; `scan_past_ns` 10, since
 /// survival with stepping is not monotonic in the impulse). Sideways and backwards it adds at
-/// least 5 N s to balance's figure (measured: +11 to +13.5 N s), and forwards it takes
+/// least 5 N s to balance's figure (measured: +12 to +14 N s), and forwards it takes
 /// nothing away. Single hand-made trials proved fragile: a rounding change in the contact
 /// solver turned a backward 32 N s recovery after 1 s of settling into a fall.
 #[test]
@@ -212,4 +212,47 @@ fn bad_stepping_parameters_are_refused() {
     table.insert("swing_time".into(), 0.3.into());
     assert!(registry.create("stepping", &table).is_err());
     assert!(registry.create("stepping", &toml::Table::new()).is_ok());
+}
+
+/// After a long step the feet make a split stance (soles 0.45-0.8 m apart along a slanted
+/// line), and balance (stepping's inner one and balance itself after the hand-over) brings
+/// the COM onto the line between the soles (`BalanceParams::split_stance_distance`) instead
+/// of to the contact polygon's centre, which lies off that line when a heel or an edge lifts:
+/// the COM pulled there left the band over the trailing foot. By the push test's protocol,
+/// with the push test's controller set, at 45 degrees (forward left): measured 46 N s with
+/// the split-stance target, 35 N s without (balance alone: 35). The figure hangs on the
+/// state the push meets (after 2.5 or 3 s of settling instead of 2 the gain at 45 degrees
+/// is gone, and others appear: ARCHITECTURE.md), so this pins the measured case.
+#[test]
+fn the_split_stance_target_raises_the_forward_diagonal_figure() {
+    let registry = ControllerRegistry::with_builtins();
+    let options = PushTestOptions {
+        angles: Some(vec![45.0]),
+        scan_past_ns: 10.0,
+        ..PushTestOptions::default()
+    };
+    let figure = |split_off: bool| {
+        let set = [
+            "ragdoll",
+            "balance",
+            "protective_fall",
+            "get_up",
+            "stepping",
+        ];
+        let mut scene = SceneFile::single("humanoid", &set);
+        if split_off {
+            let off: toml::Table = toml::from_str("split_stance_distance = inf").unwrap();
+            scene.characters[0].controllers[1].params = off.clone();
+            let mut stepping = toml::Table::new();
+            stepping.insert("balance".into(), toml::Value::Table(off));
+            scene.characters[0].controllers[4].params = stepping;
+        }
+        run_push_test(&scene, &registry, &options, |_| {})
+            .unwrap()
+            .directions[0]
+            .max_impulse_ns
+    };
+    let (with, without) = (figure(false), figure(true));
+    eprintln!("45 deg: {with} N s with the split-stance target, {without} N s without");
+    assert!(with >= without + 5.0, "{with} vs {without}");
 }

@@ -175,9 +175,10 @@ fn push_buttons_push_like_the_push_test() {
     session.push.impulse_ns = 60.0;
     session.push.direction_deg = 0.0;
     session.push_button(0).unwrap();
-    session.run_frames(180);
+    session.run_frames(300);
     // 60 N s from behind is beyond the ankle strategy: the character falls and lies on the
-    // ground, held by the ragdoll or already by the get-up.
+    // ground, held by the ragdoll or already by the get-up (steps hold the fall off for a
+    // while first: 5 s).
     let sup = session.sim.supervisor(0).unwrap();
     assert!(
         ["ragdoll", "get_up"].contains(&sup.active_name()),
