@@ -313,44 +313,7 @@ impl BalanceController {
             return Ok(());
         };
         let com = Vec2::new(s.com.x, s.com.z);
-        if p.split_stance_distance.is_finite() && p.split_stance_distance > 0.0 {
-            let soles: Vec<Vec2> = self
-                .ankles
-                .iter()
-                .filter_map(|&j| {
-                    let foot = character.joint_parts[j].1;
-                    let i = character.feet.iter().position(|&f| f == foot)?;
-                    if !s.feet_on_ground[i] || lifted == Some(i) {
-                        return None;
-                    }
-                    sole_polygon(&character.foot_soles[i], &s.body_poses[foot])
-                        .and_then(|p| p.centre())
-                })
-                .collect();
-            if let [c0, c1] = soles[..] {
-                let axis = c1 - c0;
-                if axis.length() > p.split_stance_distance {
-                    // Balance's own target keeps the COM where it is along the line; a
-                    // caller's (stepping's held point) keeps its own place along it.
-                    let along = if own_centre { com } else { centre };
-                    let t = ((along - c0).dot(axis) / axis.length_squared()).clamp(0.2, 0.8);
-                    centre = c0 + axis * t;
-                }
-            }
-        }
-        let vel = Vec2::new(s.com_velocity.x, s.com_velocity.z);
-        let w_c = std::f32::consts::TAU * p.com_hertz;
-        let (kp, kd) = (w_c * w_c, 2.0 * p.com_damping_ratio * w_c);
-        let omega2 = s.omega * s.omega;
-        let error = com - centre;
-        let cop = com + (kp * error + kd * vel) / omega2;
-        let cop = s.support.clamp_inside(cop, p.cop_margin);
-        self.commanded_cop = Some(cop);
-        // Each loaded foot carries a share of the weight (the lever rule along the line
-        // between the feet, at the commanded COP) at its own COP: its sole centre shifted as
-        // the commanded COP is from the centre (below), kept on its sole. The torque across
-        // its ankle (on the foot, the joint's child) balances that ground force about the
-        // ankle, as the foot's static equilibrium asks.
+        // The loaded feet and their soles (world XZ).
         let mut feet: Vec<(usize, usize, Vec2, crate::state::SupportPolygon)> = Vec::new();
         for &j in &self.ankles {
             let foot = character.joint_parts[j].1;
@@ -366,10 +329,35 @@ impl BalanceController {
                 feet.push((j, i, c, sole));
             }
         }
+        // A split stance: the COM is brought onto the line between the soles' centres (see
+        // `BalanceParams::split_stance_distance`). Balance's own target keeps the COM where it
+        // is along the line; a caller's (stepping's held point) keeps its own place along it.
+        if let [(_, _, c0, _), (_, _, c1, _)] = feet[..]
+            && p.split_stance_distance.is_finite()
+            && p.split_stance_distance > 0.0
+            && c0.distance(c1) > p.split_stance_distance
+        {
+            let axis = c1 - c0;
+            let along = if own_centre { com } else { centre };
+            let t = ((along - c0).dot(axis) / axis.length_squared()).clamp(0.2, 0.8);
+            centre = c0 + axis * t;
+        }
+        let vel = Vec2::new(s.com_velocity.x, s.com_velocity.z);
+        let w_c = std::f32::consts::TAU * p.com_hertz;
+        let (kp, kd) = (w_c * w_c, 2.0 * p.com_damping_ratio * w_c);
+        let omega2 = s.omega * s.omega;
+        let error = com - centre;
+        let cop = com + (kp * error + kd * vel) / omega2;
+        let cop = s.support.clamp_inside(cop, p.cop_margin);
+        self.commanded_cop = Some(cop);
         if feet.is_empty() {
             return Ok(());
         }
-
+        // Each loaded foot carries a share of the weight (the lever rule along the line
+        // between the feet, at the commanded COP) at its own COP: its sole centre shifted as
+        // the commanded COP is from the centre (below), kept on its sole. The torque across
+        // its ankle (on the foot, the joint's child) balances that ground force about the
+        // ankle, as the foot's static equilibrium asks.
         let weight = s.mass * g;
         // The lever rule along the line between the feet, at `at`.
         let lever = |at: Vec2| -> Vec<f32> {
