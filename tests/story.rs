@@ -80,12 +80,13 @@ fn run() -> Story {
     };
     // The state is first read in the first step.
     sim.step().unwrap();
-    let feet_at_start: Vec<glam::Vec3> = {
+    let feet_at_start: [glam::Vec3; 2] = {
         let sup = sim.supervisor(0).unwrap();
         let s = sup.state();
-        feet.iter().map(|&f| s.body_coms[f]).collect()
+        feet.map(|f| s.body_coms[f])
     };
-    let mut feet_before_step = feet_at_start.clone();
+    // Where the feet stood just before the third push.
+    let mut feet_before_step = feet_at_start;
     let mut get_up_at: Option<f32> = None;
     for frame in 1..(SECONDS * 60.0) as usize {
         sim.step().unwrap();
@@ -126,7 +127,7 @@ fn run() -> Story {
                     .feet_drift_before_step
                     .max(horizontal(s.body_coms[f], feet_at_start[i]));
             }
-            feet_before_step = feet.iter().map(|&f| s.body_coms[f]).collect();
+            feet_before_step = feet.map(|f| s.body_coms[f]);
         } else if t < fall_push {
             for (i, &f) in feet.iter().enumerate() {
                 story.step_length = story
