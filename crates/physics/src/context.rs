@@ -50,6 +50,9 @@ pub struct StepStats {
     /// Box/hull manifolds rebuilt from last step's points instead of a new narrowphase (the
     /// pair had barely moved relative to itself: see [`REUSE_DISTANCE`]).
     pub reused_manifolds: usize,
+    /// Box/hull pairs kept apart by the axis that separated them last step (two support
+    /// scans instead of GJK and SAT; the same answer, no manifold).
+    pub apart_pairs: usize,
     /// Joints solved.
     pub joints: usize,
     /// Awake islands.
@@ -240,6 +243,45 @@ impl PairFrame {
     }
 }
 
+/// A polytope pair the narrowphase last proved farther apart than its margin, with the axis
+/// that proved it: while the pair's gap along that axis (two support scans) stays above the
+/// margin it cannot touch, and its GJK and SAT are skipped. The skip gives the same result as
+/// the full test (no manifold) whenever the full test's own proof holds, so it changes
+/// nothing but the cost: a standing character's near-but-apart hull pairs (thigh - thigh,
+/// shin - shin, hand - thigh) each ran a full GJK every step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct ApartPair {
+    entity_a: u64,
+    entity_b: u64,
+    /// The separating axis in A's collider frame (unit, from A towards B): it turns with A,
+    /// so only the motion of B relative to A can close the gap.
+    axis_a: Vec3,
+    /// Which shapes it was found for ([`shape_key`]).
+    shapes: (u64, u64),
+}
+
+/// How far above the margin an axis gap must be to skip the full test (m): well above GJK's
+/// stop tolerance (a micrometre on a humanoid's hulls), so a pair the skip calls apart is
+/// one the full test's GJK proves apart too.
+const APART_SLACK: f32 = 1.0e-4;
+
+/// Sorted lists searched by [`seek`].
+trait Keyed {
+    fn key(&self) -> (u64, u64, u32);
+}
+
+impl Keyed for ApartPair {
+    fn key(&self) -> (u64, u64, u32) {
+        (self.entity_a, self.entity_b, 0)
+    }
+}
+
+impl Keyed for Contact {
+    fn key(&self) -> (u64, u64, u32) {
+        Contact::key(self)
+    }
+}
+
 impl Contact {
     fn key(&self) -> (u64, u64, u32) {
         (
@@ -303,6 +345,7 @@ pub(crate) struct Scratch {
     pub partners: Vec<u32>,
     pub inputs: Vec<ContactInput>,
     pub contacts_back: Vec<Contact>,
+    pub apart_back: Vec<ApartPair>,
     /// Validation's body list (entity bits by entity id, 0 where none).
     pub valid_bodies: Vec<u64>,
     pub joint_impulses_back: Vec<(u64, JointImpulses)>,
@@ -343,6 +386,8 @@ pub struct PhysicsContext {
     /// Settings, read at every step.
     pub settings: Settings,
     pub(crate) contacts: Vec<Contact>,
+    /// Polytope pairs last proved apart, sorted by key (see [`ApartPair`]).
+    pub(crate) apart: Vec<ApartPair>,
     pub(crate) joint_impulses: Vec<(u64, JointImpulses)>,
     pub(crate) excluded_pairs: BTreeSet<(u64, u64)>,
     pub(crate) broadphase: BroadPhase,
@@ -350,6 +395,7 @@ pub struct PhysicsContext {
     pub(crate) step_count: u64,
     pub(crate) matched_points: usize,
     pub(crate) reused_manifolds: usize,
+    pub(crate) apart_pairs: usize,
     /// Pairs touching after the last step, sorted by key (for contact began / ended).
     pub(crate) touching: Vec<Touching>,
     /// Events not yet drained.
@@ -382,6 +428,7 @@ impl PhysicsContext {
         Self {
             settings,
             contacts: Vec::new(),
+            apart: Vec::new(),
             joint_impulses: Vec::new(),
             excluded_pairs: BTreeSet::new(),
             broadphase: BroadPhase::default(),
@@ -389,6 +436,7 @@ impl PhysicsContext {
             step_count: 0,
             matched_points: 0,
             reused_manifolds: 0,
+            apart_pairs: 0,
             touching: Vec::new(),
             events: Vec::new(),
             scratch: Scratch::default(),
@@ -513,9 +561,11 @@ impl PhysicsContext {
         // 4. Narrowphase.
         self.matched_points = 0;
         self.reused_manifolds = 0;
+        self.apart_pairs = 0;
         self.update_contacts();
         stats.matched_points = self.matched_points;
         stats.reused_manifolds = self.reused_manifolds;
+        stats.apart_pairs = self.apart_pairs;
         stats.timings.narrowphase = lap();
         // 5. Islands: wake what touches awake bodies, decide what is solved.
         let islands =
@@ -1020,6 +1070,9 @@ impl PhysicsContext {
         let old = std::mem::take(&mut self.contacts);
         let mut new_contacts = std::mem::take(&mut s.contacts_back);
         new_contacts.clear();
+        let old_apart = std::mem::take(&mut self.apart);
+        let mut new_apart = std::mem::take(&mut s.apart_back);
+        new_apart.clear();
         let inputs = PairInputs {
             proxy_body: &s.proxy_body,
             entities: &s.entities,
@@ -1030,6 +1083,7 @@ impl PhysicsContext {
             proxy_sweep: &s.proxy_sweep,
             speculative_distance: self.settings.speculative_distance,
             old: &old,
+            old_apart: &old_apart,
         };
         if self.settings.parallel && s.pairs.len() >= 4 * NARROWPHASE_CHUNK {
             // Fixed-size chunks, each into its own buffer, joined in chunk order: the sort
@@ -1043,43 +1097,50 @@ impl PhysicsContext {
                 .zip(s.narrowphase_chunks[..chunks].par_iter_mut())
                 .for_each(|(pairs, out)| {
                     out.contacts.clear();
+                    out.apart.clear();
                     out.counts = PairCounts::default();
-                    let mut cursor = 0;
+                    let mut cursors = [0; 2];
                     for &(p, q) in pairs {
                         inputs.collide_pair(
                             p,
                             q,
-                            &mut out.contacts,
+                            (&mut out.contacts, &mut out.apart),
                             &mut out.manifolds,
                             &mut out.counts,
-                            &mut cursor,
+                            &mut cursors,
                         );
                     }
                 });
             for out in &s.narrowphase_chunks[..chunks] {
                 new_contacts.extend_from_slice(&out.contacts);
+                new_apart.extend_from_slice(&out.apart);
                 self.matched_points += out.counts.matched;
                 self.reused_manifolds += out.counts.reused;
+                self.apart_pairs += out.counts.apart;
             }
         } else {
             let mut counts = PairCounts::default();
-            let mut cursor = 0;
+            let mut cursors = [0; 2];
             for &(p, q) in &s.pairs {
                 inputs.collide_pair(
                     p,
                     q,
-                    &mut new_contacts,
+                    (&mut new_contacts, &mut new_apart),
                     &mut s.manifold_scratch,
                     &mut counts,
-                    &mut cursor,
+                    &mut cursors,
                 );
             }
             self.matched_points += counts.matched;
             self.reused_manifolds += counts.reused;
+            self.apart_pairs += counts.apart;
         }
         new_contacts.sort_unstable_by_key(|c| c.key());
         self.contacts = new_contacts;
         s.contacts_back = old;
+        new_apart.sort_unstable_by_key(|a| a.key());
+        self.apart = new_apart;
+        s.apart_back = old_apart;
         self.contact_index.rebuild(&self.contacts);
     }
 
@@ -1359,6 +1420,7 @@ const NARROWPHASE_CHUNK: usize = 64;
 #[derive(Clone, Debug, Default)]
 pub(crate) struct NarrowphaseChunk {
     contacts: Vec<Contact>,
+    apart: Vec<ApartPair>,
     manifolds: Vec<ContactManifold>,
     counts: PairCounts,
 }
@@ -1368,11 +1430,14 @@ pub(crate) struct NarrowphaseChunk {
 pub(crate) struct PairCounts {
     matched: usize,
     reused: usize,
+    /// Polytope pairs kept apart by their cached axis (see [`ApartPair`]).
+    apart: usize,
 }
 
 impl NarrowphaseChunk {
     fn buffer_bytes(&self) -> usize {
         crate::memory::capacity_bytes(&self.contacts)
+            + crate::memory::capacity_bytes(&self.apart)
             + crate::memory::capacity_bytes(&self.manifolds)
     }
 }
@@ -1382,7 +1447,7 @@ impl NarrowphaseChunk {
 /// which it then holds. The broadphase's pairs come in nearly the order of the contact keys,
 /// so a lookup touches a few neighbouring contacts rather than log2(n) scattered ones (a
 /// 500-character crowd keeps ~10 MB of contacts: each probe of a bisection is a cache miss).
-fn seek(old: &[Contact], key: (u64, u64, u32), cursor: &mut usize) -> usize {
+fn seek<T: Keyed>(old: &[T], key: (u64, u64, u32), cursor: &mut usize) -> usize {
     let n = old.len();
     let h = (*cursor).min(n);
     // Bracket the answer in [lo, hi], doubling the step away from the cursor.
@@ -1413,7 +1478,7 @@ fn seek(old: &[Contact], key: (u64, u64, u32), cursor: &mut usize) -> usize {
 }
 
 /// The contact of `old` with exactly `key` (keys are unique), by [`seek`].
-fn find(old: &[Contact], key: (u64, u64, u32), cursor: &mut usize) -> Option<usize> {
+fn find<T: Keyed>(old: &[T], key: (u64, u64, u32), cursor: &mut usize) -> Option<usize> {
     let i = seek(old, key, cursor);
     (i < old.len() && old[i].key() == key).then_some(i)
 }
@@ -1430,22 +1495,26 @@ struct PairInputs<'a> {
     speculative_distance: f32,
     /// Last step's contacts, sorted by key.
     old: &'a [Contact],
+    /// Last step's pairs proved apart, sorted by key.
+    old_apart: &'a [ApartPair],
 }
 
 impl PairInputs<'_> {
-    /// The contacts of proxy pair (p, q), warm-started from last step's, appended to `out`.
-    /// `cursor` is where the last lookup in last step's contacts ended (see [`seek`]).
+    /// The contacts of proxy pair (p, q), warm-started from last step's, appended to `out.0`;
+    /// a polytope pair proved apart goes to `out.1` instead. `cursors` are where the last
+    /// lookups in last step's contacts and apart pairs ended (see [`seek`]).
     fn collide_pair(
         &self,
         p: u32,
         q: u32,
-        out: &mut Vec<Contact>,
+        (out, apart_out): (&mut Vec<Contact>, &mut Vec<ApartPair>),
         manifolds: &mut Vec<ContactManifold>,
         counts: &mut PairCounts,
-        cursor: &mut usize,
+        cursors: &mut [usize; 2],
     ) {
         let s = self;
         let old = self.old;
+        let [cursor, apart_cursor] = cursors;
         let (ba, bb) = (
             s.proxy_body[p as usize] as usize,
             s.proxy_body[q as usize] as usize,
@@ -1461,12 +1530,16 @@ impl PairInputs<'_> {
             && (s.sleeping[bb] || s.kinds[bb] != BodyKind::Dynamic);
         if sleeping_pair {
             // Keep the sleeping pair's manifolds as they were.
-            let lo = seek(old, (ea.to_bits().get(), eb.to_bits().get(), 0), cursor);
+            let key = (ea.to_bits().get(), eb.to_bits().get(), 0);
+            let lo = seek(old, key, cursor);
             for c in old[lo..]
                 .iter()
                 .take_while(|c| c.entity_a == ea && c.entity_b == eb)
             {
                 out.push(*c);
+            }
+            if let Some(i) = find(s.old_apart, key, apart_cursor) {
+                apart_out.push(s.old_apart[i]);
             }
             return;
         }
@@ -1495,7 +1568,40 @@ impl PairInputs<'_> {
             return;
         }
         manifolds.clear();
-        narrowphase::collide(&ca.shape, pose_a, &cb.shape, pose_b, margin, manifolds);
+        if polytopes {
+            let key = (ea.to_bits().get(), eb.to_bits().get(), 0);
+            if let Some(i) = find(s.old_apart, key, apart_cursor) {
+                let prev = s.old_apart[i];
+                if prev.shapes == shapes {
+                    let axis = pose_a.transform_vector(prev.axis_a);
+                    let gap = narrowphase::polytope::polytope_gap_along(
+                        &ca.shape, pose_a, &cb.shape, pose_b, axis,
+                    );
+                    if gap > margin + APART_SLACK {
+                        counts.apart += 1;
+                        apart_out.push(prev);
+                        return;
+                    }
+                }
+            }
+            let mut m = ContactManifold::default();
+            let mut axis = None;
+            let hit = narrowphase::polytope::polytope_polytope_apart(
+                &ca.shape, pose_a, &cb.shape, pose_b, margin, &mut m, &mut axis,
+            );
+            if hit && m.count > 0 {
+                manifolds.push(m);
+            } else if let Some(axis) = axis.filter(|a| a.is_finite()) {
+                apart_out.push(ApartPair {
+                    entity_a: key.0,
+                    entity_b: key.1,
+                    axis_a: pose_a.inverse_transform_vector(axis),
+                    shapes,
+                });
+            }
+        } else {
+            narrowphase::collide(&ca.shape, pose_a, &cb.shape, pose_b, margin, manifolds);
+        }
         for m in manifolds.iter() {
             let mut contact = Contact {
                 entity_a: ea,
@@ -1591,6 +1697,7 @@ impl Scratch {
         total += c(&self.partners);
         total += c(&self.inputs);
         total += c(&self.contacts_back);
+        total += c(&self.apart_back);
         total += c(&self.valid_bodies);
         total += c(&self.joint_impulses_back);
         total += c(&self.joint_entities_tmp);
@@ -1619,6 +1726,66 @@ impl Scratch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The apart cache changes the cost, never the motion: a heap of tumbling hulls, run
+    /// once as it is and once with the cache emptied before every step (so every pair takes
+    /// the full GJK and SAT), stays bit-identical step by step, while the cache answers
+    /// hundreds of pair tests.
+    #[test]
+    fn the_apart_cache_does_not_change_the_motion() {
+        use crate::{Collider, ConvexHull, RigidBody, Shape, Velocity, scenes};
+        let build = || {
+            let mut scene = scenes::Scene::new(Settings::default());
+            scenes::spawn_ground(&mut scene.world);
+            let mut seed = 0x9e37_79b9_u32;
+            let mut unit = move || {
+                seed ^= seed << 13;
+                seed ^= seed >> 17;
+                seed ^= seed << 5;
+                seed as f32 / u32::MAX as f32
+            };
+            for k in 0..12 {
+                let points: Vec<Vec3> = (0..24)
+                    .map(|_| Vec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5) * 0.3)
+                    .collect();
+                let shape = Shape::ConvexHull(std::sync::Arc::new(
+                    ConvexHull::from_points_reduced(&points, 64).unwrap(),
+                ));
+                let mp = shape.mass_properties(500.0).unwrap();
+                let body = RigidBody::dynamic().with_mass_properties(mp).unwrap();
+                let at = Vec3::new(0.3 * (k % 3) as f32, 0.3 + 0.35 * (k / 3) as f32, 0.0);
+                let spin = Vec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5) * 4.0;
+                scene.world.spawn((
+                    body,
+                    Pose::from_translation(at),
+                    Velocity {
+                        linear: Vec3::ZERO,
+                        angular: spin,
+                    },
+                    Collider::new(shape).with_friction(0.6),
+                ));
+            }
+            scene
+        };
+        let (mut cached, mut fresh) = (build(), build());
+        let mut skipped = 0;
+        for step in 0..240 {
+            let stats = cached.context.step(&mut cached.world, 1.0 / 60.0).unwrap();
+            skipped += stats.apart_pairs;
+            fresh.context.apart.clear();
+            let stats = fresh.context.step(&mut fresh.world, 1.0 / 60.0).unwrap();
+            assert_eq!(stats.apart_pairs, 0);
+            assert_eq!(
+                crate::state_hash(&cached.world),
+                crate::state_hash(&fresh.world),
+                "step {step}"
+            );
+        }
+        assert!(
+            skipped >= 200,
+            "the cache answered only {skipped} pair tests"
+        );
+    }
 
     /// `seek` and `find` answer what a bisection does from any cursor, for present and absent
     /// keys, on lists of 0 to 40 contacts.

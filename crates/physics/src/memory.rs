@@ -69,6 +69,7 @@ impl PhysicsContext {
                 + 5 * size_of::<u32>(),
             buffer_bytes: s.buffer_bytes()
                 + capacity_bytes(&self.contacts)
+                + capacity_bytes(&self.apart)
                 + self.contact_index.buffer_bytes()
                 + capacity_bytes(&self.joint_impulses)
                 + capacity_bytes(&self.touching)

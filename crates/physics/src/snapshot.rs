@@ -160,6 +160,8 @@ impl PhysicsContext {
         }
         self.contacts = snapshot.contacts.clone();
         self.contact_index.rebuild(&self.contacts);
+        // The apart cache only saves work (it never changes a result): start it afresh.
+        self.apart.clear();
         self.joint_impulses = snapshot.joint_impulses.clone();
         self.excluded_pairs = snapshot.excluded_pairs.clone();
         self.touching = snapshot.touching.clone();

@@ -576,11 +576,14 @@ fn collide_polys(
     margin: f32,
     out: &mut ContactManifold,
 ) -> bool {
-    collide_polys_with(a, pose_a, b, pose_b, margin, out, false)
+    collide_polys_with(a, pose_a, b, pose_b, margin, out, false, &mut None)
 }
 
 /// [`collide_polys`]; `exhaustive` runs the whole edge query on every pair (the reference the
-/// pruning is tested against).
+/// pruning is tested against). When the pair is proven farther apart than `margin`, `apart`
+/// gets the axis that proved it (unit, in A's frame, from A towards B); it is left as it was
+/// otherwise.
+#[allow(clippy::too_many_arguments)]
 fn collide_polys_with(
     a: &Poly,
     pose_a: &Pose,
@@ -589,6 +592,7 @@ fn collide_polys_with(
     margin: f32,
     out: &mut ContactManifold,
     exhaustive: bool,
+    apart: &mut Option<Vec3>,
 ) -> bool {
     out.count = 0;
     if !(pose_a.is_finite() && pose_b.is_finite() && margin.is_finite()) {
@@ -612,15 +616,22 @@ fn collide_polys_with(
         },
     );
     if !gap.overlapping && gap.lower_bound > margin {
+        *apart = Some(gap.normal);
         return false;
     }
 
     let face_a = face_query(a, b, &b_to_a, margin, exhaustive);
     if face_a.separation > margin || face_a.separation.is_nan() {
+        if face_a.separation > margin {
+            *apart = Some(a.face_plane(face_a.face).0);
+        }
         return false;
     }
     let face_b = face_query(b, a, &a_to_b, margin, exhaustive);
     if face_b.separation > margin || face_b.separation.is_nan() {
+        if face_b.separation > margin {
+            *apart = Some(-b_to_a.transform_vector(b.face_plane(face_b.face).0));
+        }
         return false;
     }
     let best_face = face_a.separation.max(face_b.separation);
@@ -664,7 +675,10 @@ fn collide_polys_with(
     } else {
         edge_query(a, b, &b_to_a, margin, &filter)
     };
-    if edge.is_some_and(|e| e.separation > margin) {
+    if let Some(e) = edge
+        && e.separation > margin
+    {
+        *apart = Some(e.axis);
         return false;
     }
 
@@ -1098,6 +1112,49 @@ pub(crate) fn polytope_polytope(
     collide_polys(&pa, pose_a, &pb, pose_b, margin, out)
 }
 
+/// [`polytope_polytope`], and when the pair is proven farther apart than `margin`, the axis
+/// that proved it (unit, world, from A towards B) in `apart`; `None` there otherwise.
+pub(crate) fn polytope_polytope_apart(
+    a: &Shape,
+    pose_a: &Pose,
+    b: &Shape,
+    pose_b: &Pose,
+    margin: f32,
+    out: &mut ContactManifold,
+    apart: &mut Option<Vec3>,
+) -> bool {
+    out.count = 0;
+    *apart = None;
+    let (Some(pa), Some(pb)) = (Poly::from_shape(a), Poly::from_shape(b)) else {
+        return false;
+    };
+    let mut axis_a = None;
+    let hit = collide_polys_with(&pa, pose_a, &pb, pose_b, margin, out, false, &mut axis_a);
+    if !hit {
+        *apart = axis_a.map(|n| pose_a.transform_vector(n));
+    }
+    hit
+}
+
+/// The gap between two polytopes along the world unit `axis` (from A towards B): the least
+/// `axis . (x_b - x_a)` over their points, a lower bound of their distance when positive.
+/// Two support scans, where a full narrowphase runs GJK and SAT; NaN for a shape that is not
+/// a polytope.
+pub(crate) fn polytope_gap_along(
+    a: &Shape,
+    pose_a: &Pose,
+    b: &Shape,
+    pose_b: &Pose,
+    axis: Vec3,
+) -> f32 {
+    let (Some(pa), Some(pb)) = (Poly::from_shape(a), Poly::from_shape(b)) else {
+        return f32::NAN;
+    };
+    let far_a = pose_a.transform_point(pa.support(pose_a.inverse_transform_vector(axis)).1);
+    let near_b = pose_b.transform_point(pb.support(pose_b.inverse_transform_vector(-axis)).1);
+    axis.dot(near_b - far_a)
+}
+
 /// A polytope against the plane `dot(plane_normal, x) = plane_offset` (world; solid below).
 /// Normal from the polytope to the plane, i.e. `-plane_normal`.
 pub(crate) fn polytope_plane(
@@ -1461,8 +1518,9 @@ mod tests {
                         let mid = 0.5 * (lo + hi);
                         let pose_b = Pose::new(axis * mid, rot_b);
                         let mut m = ContactManifold::default();
-                        if collide_polys_with(&pa, &pose_a, &pb, &pose_b, 0.0, &mut m, true)
-                            && m.points().iter().any(|p| p.separation < 0.0)
+                        if collide_polys_with(
+                            &pa, &pose_a, &pb, &pose_b, 0.0, &mut m, true, &mut None,
+                        ) && m.points().iter().any(|p| p.separation < 0.0)
                         {
                             lo = mid;
                         } else {
@@ -1473,10 +1531,12 @@ mod tests {
                     let margin = 0.02;
                     let mut fast = ContactManifold::default();
                     let mut full = ContactManifold::default();
-                    let hit_fast =
-                        collide_polys_with(&pa, &pose_a, &pb, &pose_b, margin, &mut fast, false);
-                    let hit_full =
-                        collide_polys_with(&pa, &pose_a, &pb, &pose_b, margin, &mut full, true);
+                    let hit_fast = collide_polys_with(
+                        &pa, &pose_a, &pb, &pose_b, margin, &mut fast, false, &mut None,
+                    );
+                    let hit_full = collide_polys_with(
+                        &pa, &pose_a, &pb, &pose_b, margin, &mut full, true, &mut None,
+                    );
                     assert_eq!(hit_fast, hit_full, "pair {i} pose {k}");
                     assert_eq!(fast, full, "pair {i} pose {k}: the manifolds differ");
                     compared += 1;
