@@ -213,16 +213,8 @@ impl<'a> Poly<'a> {
                 (i, self.vertex(i))
             }
             Poly::Hull(h) => {
-                let mut best = (0, h.vertices()[0]);
-                let mut best_d = best.1.dot(dir);
-                for (i, &v) in h.vertices().iter().enumerate().skip(1) {
-                    let d = v.dot(dir);
-                    if d > best_d {
-                        best_d = d;
-                        best = (i as u32, v);
-                    }
-                }
-                best
+                let i = h.support_index(dir);
+                (i, h.vertices()[i as usize])
             }
             Poly::Triangle(v, _) => {
                 let mut best = (0, v[0]);

@@ -5,7 +5,7 @@
 //! mass are computed; building hulls from point clouds (quickhull, face merging, vertex
 //! reduction) lives in `quickhull.rs`.
 
-use glam::{Mat3, Vec3};
+use glam::{Mat3, Vec3, Vec4};
 use thiserror::Error;
 
 use super::{Aabb, quickhull};
@@ -49,10 +49,23 @@ pub struct HullEdge {
     pub faces: [u32; 2],
 }
 
+/// Four vertices side by side (coordinates and indices as lanes), for the support scan.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct VertexLanes {
+    x: Vec4,
+    y: Vec4,
+    z: Vec4,
+    /// The vertices' indices (exact in f32 far beyond any hull's size).
+    index: Vec4,
+}
+
 /// A convex polytope in its local frame.
 #[derive(Clone, Debug)]
 pub struct ConvexHull {
     pub(crate) vertices: Vec<Vec3>,
+    /// The vertices four at a time, the last group padded with vertex 0 (index 0 too, so a
+    /// pad never wins a tie against a real vertex).
+    pub(crate) lanes: Vec<VertexLanes>,
     pub(crate) faces: Vec<HullFace>,
     pub(crate) face_vertex_indices: Vec<u32>,
     pub(crate) edges: Vec<HullEdge>,
@@ -95,6 +108,35 @@ impl ConvexHull {
 }
 
 impl ConvexHull {
+    /// The index of the vertex farthest along `dir`, the first one on ties (vertex 0 when
+    /// every product is NaN): what a scan of [`ConvexHull::vertices`] with a strict `>`
+    /// finds, bit for bit, four dot products at a time. Each product is summed in the
+    /// same order as `Vec3::dot` (x, then y, then z), so the values compared are the same.
+    pub(crate) fn support_index(&self, dir: Vec3) -> u32 {
+        let (dx, dy, dz) = (Vec4::splat(dir.x), Vec4::splat(dir.y), Vec4::splat(dir.z));
+        // Every lane starts at vertex 0, as the scan does: nothing beats a NaN start, and a
+        // NaN product never beats anything.
+        let first = self.vertices[0].dot(dir);
+        let mut best = Vec4::splat(first);
+        let mut best_index = Vec4::ZERO;
+        for l in &self.lanes {
+            let d = l.x * dx + l.y * dy + l.z * dz;
+            let better = d.cmpgt(best);
+            best = Vec4::select(better, d, best);
+            best_index = Vec4::select(better, l.index, best_index);
+        }
+        // Within a lane the first index with the lane's best value won; across lanes the
+        // largest value, ties to the smallest index.
+        let (values, indices) = (best.to_array(), best_index.to_array());
+        let mut k = 0;
+        for j in 1..4 {
+            if values[j] > values[k] || (values[j] == values[k] && indices[j] < indices[k]) {
+                k = j;
+            }
+        }
+        indices[k] as u32
+    }
+
     /// All vertices (local frame).
     pub fn vertices(&self) -> &[Vec3] {
         &self.vertices
@@ -258,8 +300,10 @@ impl ConvexHull {
             return Err(HullError::Degenerate(format!("volume {volume} m^3")));
         }
         let aabb = Aabb::from_points(&vertices);
+        let lanes = vertex_lanes(&vertices);
         Ok(ConvexHull {
             vertices,
+            lanes,
             faces,
             face_vertex_indices,
             edges,
@@ -269,6 +313,28 @@ impl ConvexHull {
             unit_inertia,
         })
     }
+}
+
+/// The vertices in groups of four lanes (see [`ConvexHull::lanes`]).
+fn vertex_lanes(vertices: &[Vec3]) -> Vec<VertexLanes> {
+    vertices
+        .chunks(4)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let lane = |k: usize| {
+                chunk
+                    .get(k)
+                    .map_or((vertices[0], 0.0), |&v| (v, (4 * c + k) as f32))
+            };
+            let l = [lane(0), lane(1), lane(2), lane(3)];
+            VertexLanes {
+                x: Vec4::new(l[0].0.x, l[1].0.x, l[2].0.x, l[3].0.x),
+                y: Vec4::new(l[0].0.y, l[1].0.y, l[2].0.y, l[3].0.y),
+                z: Vec4::new(l[0].0.z, l[1].0.z, l[2].0.z, l[3].0.z),
+                index: Vec4::new(l[0].1, l[1].1, l[2].1, l[3].1),
+            }
+        })
+        .collect()
 }
 
 /// Volume, centroid and inertia about the centroid (unit density) of a closed polyhedron,
@@ -330,6 +396,53 @@ mod cuboid_tests {
 mod tests {
     use super::*;
     use std::f32::consts::PI;
+
+    /// The support scan four lanes at a time answers exactly what the plain scan does
+    /// (first index on ties, vertex 0 under NaN), on random hulls of 4 to 64 vertices (every
+    /// padding of the last group), random directions, the axes (a box's ties) and non-finite
+    /// directions.
+    #[test]
+    fn support_index_matches_the_plain_scan() {
+        let plain = |h: &ConvexHull, dir: Vec3| {
+            let mut best = (0u32, h.vertices[0].dot(dir));
+            for (i, v) in h.vertices.iter().enumerate().skip(1) {
+                if v.dot(dir) > best.1 {
+                    best = (i as u32, v.dot(dir));
+                }
+            }
+            best.0
+        };
+        let mut rng = Lcg(7);
+        let mut hulls = vec![ConvexHull::cuboid(Vec3::new(0.1, 0.2, 0.3))];
+        for n in [4usize, 5, 6, 7, 9, 13, 30, 64, 200] {
+            let points: Vec<Vec3> = (0..n).map(|_| rng.in_ball()).collect();
+            hulls.push(ConvexHull::from_points_reduced(&points, 64).unwrap());
+        }
+        let mut counts = std::collections::BTreeSet::new();
+        let mut dirs = vec![
+            Vec3::X,
+            -Vec3::Y,
+            Vec3::Z,
+            Vec3::ZERO,
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::NAN,
+            Vec3::new(f32::INFINITY, 0.0, 0.0),
+            Vec3::new(f32::NAN, 1.0, 0.0),
+        ];
+        dirs.extend((0..500).map(|_| rng.in_ball()));
+        for h in &hulls {
+            counts.insert(h.vertices.len() % 4);
+            for &dir in &dirs {
+                assert_eq!(
+                    h.support_index(dir),
+                    plain(h, dir),
+                    "{} vertices, {dir}",
+                    h.vertices.len()
+                );
+            }
+        }
+        assert_eq!(counts.len(), 4, "every padding of the last group is tested");
+    }
 
     /// A fixed-seed linear congruential generator (Knuth's MMIX constants), uniform in [0, 1).
     struct Lcg(u64);
