@@ -24,7 +24,7 @@ use crate::joint::Joint;
 use crate::math::{Pose, rotation_vector};
 use crate::narrowphase::{self, ContactManifold, MAX_MANIFOLD_POINTS};
 use crate::settings::Settings;
-use crate::shape::Aabb;
+use crate::shape::{Aabb, Shape};
 use crate::solver::body::BodyIntegration;
 use crate::solver::groups::{
     Buffered, ConstraintArrays, PermuteBuffers, SolveParams, SolverGroups,
@@ -264,6 +264,11 @@ pub(crate) struct ApartPair {
 /// stop tolerance (a micrometre on a humanoid's hulls), so a pair the skip calls apart is
 /// one the full test's GJK proves apart too.
 const APART_SLACK: f32 = 1.0e-4;
+
+/// How far a collider's grown box must clear a plane to skip their pair (m): far above the
+/// rounding of the box and of the plane test, so a skipped pair is one the narrowphase
+/// finds apart too.
+const PLANE_CULL_SLACK: f32 = 1.0e-4;
 
 /// Sorted lists searched by [`seek`].
 trait Keyed {
@@ -1028,14 +1033,34 @@ impl PhysicsContext {
             let (p, q) = (s.bvh_proxy[pair.0 as usize], s.bvh_proxy[pair.1 as usize]);
             *pair = (p.min(q), p.max(q));
         }
-        // Planes are unbounded: pair them with every collider that can move.
+        // Planes are unbounded: pair them with every collider that can move, unless the
+        // collider's box (already grown by the speculative distance and its sweep) lies
+        // wholly above the plane's own reach: then no point of it is within the pair's
+        // margin and the narrowphase would find nothing (a standing character's 19 bodies
+        // each ran a plane test every step; its two feet are the ones near the ground).
         for &plane in &s.plane_proxies {
-            for other in 0..s.proxy_body.len() as u32 {
-                if other != plane
-                    && s.kinds[s.proxy_body[other as usize] as usize] != BodyKind::Static
-                {
-                    s.pairs.push((plane.min(other), plane.max(other)));
+            let plane_side = match s.proxy_collider[plane as usize].shape {
+                Shape::Plane { normal } => {
+                    let pose = &s.proxy_pose[plane as usize];
+                    let n = pose.transform_vector(normal);
+                    Some((n, n.dot(pose.position) + s.proxy_sweep[plane as usize]))
                 }
+                _ => None,
+            };
+            for other in 0..s.proxy_body.len() as u32 {
+                if other == plane
+                    || s.kinds[s.proxy_body[other as usize] as usize] == BodyKind::Static
+                {
+                    continue;
+                }
+                if let Some((n, reach)) = plane_side {
+                    let b = &s.proxy_aabb[other as usize];
+                    let lowest = n.dot(b.center()) - n.abs().dot(b.half_extents());
+                    if lowest - reach > PLANE_CULL_SLACK {
+                        continue;
+                    }
+                }
+                s.pairs.push((plane.min(other), plane.max(other)));
             }
         }
         s.pairs.sort_unstable();

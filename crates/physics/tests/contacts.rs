@@ -163,6 +163,43 @@ fn restitution_bounces() {
     );
 }
 
+/// Plane pairs are culled by the collider's grown box: a box high above a plane makes no
+/// candidate pair, and one thrown down fast (its sweep grows the box) still meets the plane
+/// in time and comes to rest on it, never below it.
+#[test]
+fn plane_pairs_are_culled_above_the_reach_and_kept_within_it() {
+    let mut world = hecs::World::new();
+    world.spawn((
+        RigidBody::fixed(),
+        Pose::IDENTITY,
+        Velocity::default(),
+        Collider::new(Shape::plane(Vec3::Y)),
+    ));
+    let shape = Shape::cuboid(Vec3::splat(0.1));
+    let b = dynamic_body(
+        &mut world,
+        &shape,
+        1.0,
+        Pose::from_translation(Vec3::new(0.0, 5.0, 0.0)),
+    );
+    world.insert_one(b, Collider::new(shape)).unwrap();
+    let mut ctx = PhysicsContext::new(no_sleep());
+    let stats = ctx.step(&mut world, 1.0 / 60.0).unwrap();
+    assert_eq!(stats.candidate_pairs, 0, "a box 4.9 m above the plane");
+    // Thrown down at 60 m/s from 1.5 m: 1 m a step, the plane reached within two steps.
+    world.get::<&mut Pose>(b).unwrap().position.y = 1.5;
+    world.get::<&mut Velocity>(b).unwrap().linear = Vec3::new(0.0, -60.0, 0.0);
+    let mut lowest = f32::INFINITY;
+    for _ in 0..120 {
+        ctx.step(&mut world, 1.0 / 60.0).unwrap();
+        lowest = lowest.min(pose(&world, b).position.y - 0.1);
+    }
+    let rest = pose(&world, b).position.y - 0.1;
+    let slop = ctx.settings.contact_slop;
+    assert!(lowest > -0.02, "the box went {lowest} m into the plane");
+    assert!(rest.abs() < slop + 0.002, "rests {rest} m from the plane");
+}
+
 /// A box on a 20 degree slope with friction 0.6 (> tan 20 = 0.36) stays; with 0.2 it slides.
 #[test]
 fn friction_holds_on_a_slope() {
