@@ -3,7 +3,7 @@
 //! the memory report after the last step. A profiling aid; the timings to report come from the
 //! criterion benches and `cargo bench -p marionette-peers`.
 //!
-//! `cargo run --release -p marionette-physics --example pile_stage_timings -- 300`
+//! `cargo run --release -p marionette-physics --example pile_stage_timings -- 300 [parallel]`
 use marionette_physics::StageTimings;
 use marionette_physics::scenes::{self, PileVariant};
 fn main() {
@@ -11,7 +11,9 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(300);
+    let parallel = std::env::args().nth(2).is_some_and(|a| a == "parallel");
     let mut scene = scenes::pile160(PileVariant::Limp, 4);
+    scene.context.settings.parallel = parallel;
     let mut sum = StageTimings::default();
     let mut pairs = 0;
     let mut points = 0;

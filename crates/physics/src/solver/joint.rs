@@ -170,15 +170,13 @@ struct Geometry {
     angles: [f32; 3],
     /// Rotation error of frame B from frame A (world rotation vector).
     rotation_error: Vec3A,
+    /// World rotation of frame A.
+    frame_a_rotation: Quat,
+    /// The rotation vector from the orientation drive's target to the relative rotation
+    /// (zero without an orientation drive): the drive's solve and relax read the same one.
+    orientation_error: Vec3,
     /// Cosine of the swing angle (B's X axis against A's).
     swing_cos: f32,
-    /// The cone row (world axis into the cone, error), with a cone swing limit.
-    cone: Option<(Vec3A, f32)>,
-    /// World axes of the orientation drive's target frame, and the rotation vector from the
-    /// target to the relative rotation; zero without an orientation drive. Kept with the
-    /// geometry: warm start, solve and relax read the same values.
-    orientation_axes: [Vec3A; 3],
-    orientation_error: Vec3,
 }
 
 /// Which accumulated impulses a warm start applies.
@@ -376,7 +374,8 @@ impl JointConstraint {
                 acc[1] = (acc[1] * f).max(0.0);
             }
         }
-        if let (Some((old_axis, _)), Some((new_axis, _))) = (old.cone, new.cone)
+        if let (Some((old_axis, _)), Some((new_axis, _))) =
+            (self.cone_axis(old), self.cone_axis(new))
             && let Some(f) = reexpress(old_axis, new_axis)
         {
             self.impulses.cone = (self.impulses.cone * f).max(0.0);
@@ -415,7 +414,11 @@ impl JointConstraint {
         } else {
             Vec3A::ZERO
         };
-        let mut g = Geometry {
+        let orientation_error = match self.orientation_drive {
+            Some(od) => rotation_vector((od.target.conjugate() * relative).normalize()),
+            None => Vec3::ZERO,
+        };
+        Geometry {
             ra,
             rb,
             d,
@@ -427,18 +430,10 @@ impl JointConstraint {
             ],
             angles: [twist_angle, swing_angles[0], swing_angles[1]],
             rotation_error,
+            frame_a_rotation: qa,
+            orientation_error,
             swing_cos: b_axis.x,
-            cone: None,
-            orientation_axes: [Vec3A::ZERO; 3],
-            orientation_error: Vec3::ZERO,
-        };
-        g.cone = self.cone_axis(&g);
-        if let Some(od) = self.orientation_drive {
-            let m = Mat3::from_quat(qa * od.target);
-            g.orientation_axes = [m.x_axis.into(), m.y_axis.into(), m.z_axis.into()];
-            g.orientation_error = rotation_vector((od.target.conjugate() * relative).normalize());
         }
-        g
     }
 
     /// Applies the accumulated impulses. `refresh` says that the bodies moved since the
@@ -483,12 +478,12 @@ impl JointConstraint {
         for k in 0..3 {
             angular += g.angular_axes[k] * per_axis(imp.angular[k]);
         }
-        if let (true, Some(axis)) = (hard, g.cone) {
+        if let (true, Some(axis)) = (hard, self.cone_axis(g)) {
             angular += axis.0 * imp.cone;
         }
         if rows != Rows::Hard && self.orientation_drive.is_some() {
-            angular += g
-                .orientation_axes
+            angular += self
+                .orientation_axes(g)
                 .iter()
                 .zip(imp.orientation.to_array())
                 .fold(Vec3A::ZERO, |s, (ax, l)| s + *ax * l);
@@ -544,7 +539,8 @@ impl JointConstraint {
                 }
             }
             if let Some(od) = self.orientation_drive {
-                let (axes, error) = (g.orientation_axes, g.orientation_error);
+                let axes = self.orientation_axes(g);
+                let error = g.orientation_error;
                 for k in 0..3 {
                     let drive = Drive {
                         target_position: 0.0,
@@ -636,7 +632,7 @@ impl JointConstraint {
                 );
             }
         }
-        if let Some((axis, c)) = g.cone {
+        if let Some((axis, c)) = self.cone_axis(g) {
             angular_row(
                 &mut a,
                 &mut b,
@@ -709,8 +705,7 @@ impl JointConstraint {
         self.store_pair(bodies, &a, &b);
     }
 
-    /// The cone row: world axis (pointing into the cone) and position error (>= 0 inside), from
-    /// the geometry's angles and rows (kept in [`Geometry::cone`]).
+    /// The cone row: world axis (pointing into the cone) and position error (>= 0 inside).
     fn cone_axis(&self, g: &Geometry) -> Option<(Vec3A, f32)> {
         if self.swing_limit != SwingLimit::Cone {
             return None;
@@ -732,6 +727,15 @@ impl JointConstraint {
         let grad_len = grad.length();
         let world = -(g.angular_axes[1] * grad.y + g.angular_axes[2] * grad.z) / grad_len;
         Some((world, (1.0 - r) / grad_len))
+    }
+
+    fn orientation_axes(&self, g: &Geometry) -> [Vec3A; 3] {
+        let target = self
+            .orientation_drive
+            .map(|d| d.target)
+            .unwrap_or(Quat::IDENTITY);
+        let m = Mat3::from_quat(g.frame_a_rotation * target);
+        [m.x_axis.into(), m.y_axis.into(), m.z_axis.into()]
     }
 
     /// World linear axes of frame A at these bodies' state (for reports).
