@@ -1174,7 +1174,25 @@ pub(crate) fn polytope_plane(
         let s = local_normal.dot(v) - local_offset;
         (s < margin).then_some((v, s))
     };
-    let (chosen, count) = select_points(poly.vertex_count(), local_normal, vertex);
+    // The vertices within the margin, in index order, each evaluated once: `select_points`
+    // scans its candidates five times, and of a foot's 64 vertices a dozen touch. Skipping
+    // the others changes nothing (they are `None` to every scan).
+    let n = poly.vertex_count();
+    let (chosen, count) = if n <= PLANE_CANDIDATES {
+        let mut near = [(0u32, Vec3::ZERO, 0.0f32); PLANE_CANDIDATES];
+        let mut near_count = 0;
+        for i in 0..n {
+            if let Some((v, s)) = vertex(i) {
+                near[near_count] = (i as u32, v, s);
+                near_count += 1;
+            }
+        }
+        let (chosen, count) =
+            select_points(near_count, local_normal, |k| Some((near[k].1, near[k].2)));
+        (chosen.map(|k| near[k].0 as usize), count)
+    } else {
+        select_points(n, local_normal, vertex)
+    };
     if count == 0 {
         return false;
     }
@@ -1192,6 +1210,10 @@ pub(crate) fn polytope_plane(
     out.count = count as u32;
     true
 }
+
+/// Polytopes with at most this many vertices are collided with a plane through a compact
+/// list of the vertices within the margin (the shipped hulls have at most 64).
+const PLANE_CANDIDATES: usize = 64;
 
 /// A polytope against one world triangle (two-sided). Normal from the polytope to the triangle.
 pub(crate) fn polytope_triangle(
