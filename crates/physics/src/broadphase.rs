@@ -129,7 +129,18 @@ pub struct BroadPhase {
     updates_since_rebuild: u32,
     build_cost: f32,
     stats: BroadPhaseStats,
+    /// Scratch of the parallel pair search: its tasks (two rounds) and one output per task.
+    pair_tasks: Vec<(u32, u32)>,
+    pair_tasks_next: Vec<(u32, u32)>,
+    pair_buffers: Vec<Vec<(u32, u32)>>,
+    /// The most pairs one task has found: what every task's buffer keeps room for.
+    pair_buffer_capacity: usize,
 }
+
+/// The parallel pair search splits the tree's self-collision into at least this many tasks
+/// (when the tree has that many): a few per thread of a large machine, so uneven subtrees
+/// even out, and few enough that joining them costs nothing next to the search.
+pub const PAIR_TASKS: usize = 64;
 
 impl fmt::Debug for BroadPhase {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -166,6 +177,10 @@ impl BroadPhase {
             updates_since_rebuild: 0,
             build_cost: 0.0,
             stats: BroadPhaseStats::default(),
+            pair_tasks: Vec::new(),
+            pair_tasks_next: Vec::new(),
+            pair_buffers: Vec::new(),
+            pair_buffer_capacity: 0,
         }
     }
 
@@ -393,53 +408,122 @@ impl BroadPhase {
     /// cleared. The result depends only on the boxes of the last update.
     pub fn find_pairs(&self, out: &mut Vec<(u32, u32)>) {
         let start = out.len();
-        let nodes = &self.bvh.nodes;
-        if nodes.is_empty() {
+        if self.bvh.nodes.is_empty() {
             return;
         }
         // Self-collision of the tree: a task `(n, n)` collides a subtree with itself, a task
         // `(a, b)` two overlapping disjoint subtrees. Every leaf pair is reached once.
         let mut stack = SpillStack::<(u32, u32), 128>::new();
         stack.push((0, 0));
-        while let Some((a, b)) = stack.pop() {
-            let na = &nodes[a as usize];
-            if a == b {
-                if na.is_leaf() {
-                    self.leaf_self_pairs(na, out);
-                } else {
-                    let l = na.first_index;
-                    stack.push((l, l));
-                    stack.push((l + 1, l + 1));
-                    if nodes[l as usize]
-                        .aabb()
-                        .intersect_aabb(nodes[l as usize + 1].aabb())
-                    {
-                        stack.push((l, l + 1));
-                    }
-                }
-                continue;
+        while let Some(task) = stack.pop() {
+            self.visit(task, out, |t| stack.push(t));
+        }
+        sort_pairs(out, start, self.tight.len());
+    }
+
+    /// [`find_pairs`](Self::find_pairs) on the rayon pool: the same pairs in the same
+    /// (sorted) order, whatever the number of threads. The traversal's first levels are
+    /// split into at least [`PAIR_TASKS`] subtree tasks (chosen by the tree alone), each
+    /// searched into its own buffer; the buffers are joined and sorted as the serial search's
+    /// output is. Buffers are kept, so steady steps do not allocate.
+    pub fn find_pairs_parallel(&mut self, out: &mut Vec<(u32, u32)>) {
+        use rayon::prelude::*;
+        let start = out.len();
+        if self.bvh.nodes.is_empty() {
+            return;
+        }
+        let mut tasks = std::mem::take(&mut self.pair_tasks);
+        let mut next = std::mem::take(&mut self.pair_tasks_next);
+        tasks.clear();
+        tasks.push((0, 0));
+        // Breadth-first rounds: a task at the leaves emits its pairs now, the others split.
+        while tasks.len() < PAIR_TASKS && !tasks.is_empty() {
+            next.clear();
+            let mut split = false;
+            for &task in &tasks {
+                let before = next.len();
+                self.visit(task, out, |t| next.push(t));
+                split |= next.len() > before;
             }
-            let nb = &nodes[b as usize];
-            match (na.is_leaf(), nb.is_leaf()) {
-                (true, true) => self.leaf_cross_pairs(na, nb, out),
-                (a_leaf, b_leaf) => {
-                    // Descend the larger subtree so both sides shrink at a similar pace.
-                    let split_b =
-                        a_leaf || (!b_leaf && nb.aabb().half_area() > na.aabb().half_area());
-                    let (keep, keep_node, split_node) =
-                        if split_b { (a, na, nb) } else { (b, nb, na) };
-                    for child in [split_node.first_index, split_node.first_index + 1] {
-                        if nodes[child as usize]
-                            .aabb()
-                            .intersect_aabb(keep_node.aabb())
-                        {
-                            stack.push((keep, child));
-                        }
+            std::mem::swap(&mut tasks, &mut next);
+            if !split {
+                break;
+            }
+        }
+        let mut buffers = std::mem::take(&mut self.pair_buffers);
+        if buffers.len() < tasks.len() {
+            buffers.resize_with(tasks.len(), Vec::new);
+        }
+        // Which task finds how many pairs moves with the tree (rebuilt now and then): every
+        // buffer holds the most any task has found, so a settled world stops allocating.
+        for buffer in &mut buffers[..tasks.len()] {
+            buffer.clear();
+            buffer.reserve(self.pair_buffer_capacity);
+        }
+        let this = &*self;
+        tasks
+            .par_iter()
+            .zip(buffers[..tasks.len()].par_iter_mut())
+            .for_each(|(&task, buffer)| {
+                let mut stack = SpillStack::<(u32, u32), 128>::new();
+                stack.push(task);
+                while let Some(task) = stack.pop() {
+                    this.visit(task, buffer, |t| stack.push(t));
+                }
+            });
+        for buffer in &buffers[..tasks.len()] {
+            out.extend_from_slice(buffer);
+            self.pair_buffer_capacity = self.pair_buffer_capacity.max(buffer.len());
+        }
+        sort_pairs(out, start, self.tight.len());
+        self.pair_tasks = tasks;
+        self.pair_tasks_next = next;
+        self.pair_buffers = buffers;
+    }
+
+    /// One task of the tree's self-collision: leaf pairs go to `out`, subtasks to `push`.
+    #[inline(always)]
+    fn visit(
+        &self,
+        (a, b): (u32, u32),
+        out: &mut Vec<(u32, u32)>,
+        mut push: impl FnMut((u32, u32)),
+    ) {
+        let nodes = &self.bvh.nodes;
+        let na = &nodes[a as usize];
+        if a == b {
+            if na.is_leaf() {
+                self.leaf_self_pairs(na, out);
+            } else {
+                let l = na.first_index;
+                push((l, l));
+                push((l + 1, l + 1));
+                if nodes[l as usize]
+                    .aabb()
+                    .intersect_aabb(nodes[l as usize + 1].aabb())
+                {
+                    push((l, l + 1));
+                }
+            }
+            return;
+        }
+        let nb = &nodes[b as usize];
+        match (na.is_leaf(), nb.is_leaf()) {
+            (true, true) => self.leaf_cross_pairs(na, nb, out),
+            (a_leaf, b_leaf) => {
+                // Descend the larger subtree so both sides shrink at a similar pace.
+                let split_b = a_leaf || (!b_leaf && nb.aabb().half_area() > na.aabb().half_area());
+                let (keep, keep_node, split_node) = if split_b { (a, na, nb) } else { (b, nb, na) };
+                for child in [split_node.first_index, split_node.first_index + 1] {
+                    if nodes[child as usize]
+                        .aabb()
+                        .intersect_aabb(keep_node.aabb())
+                    {
+                        push((keep, child));
                     }
                 }
             }
         }
-        sort_pairs(out, start, self.tight.len());
     }
 
     #[inline]
@@ -871,6 +955,38 @@ mod tests {
             let mut bp = BroadPhase::default();
             bp.update(&boxes, strategy);
             assert_eq!(pairs_of(&bp), expect, "{strategy:?}");
+        }
+    }
+
+    /// The parallel pair search gives the serial one's pairs, in its order, on pools of 1, 2
+    /// and 3 threads, for tiny and large trees, exact and enlarged leaves.
+    #[test]
+    fn parallel_pairs_equal_the_serial_pairs_on_any_pool() {
+        for settings in settings_variants() {
+            for (n, extent) in [(1usize, 1.0f32), (3, 1.0), (40, 2.0), (3000, 12.0)] {
+                let mut rng = Rng(0x5eed ^ n as u64);
+                let boxes = random_boxes(&mut rng, n, extent, 0.8);
+                let mut bp = BroadPhase::new(settings);
+                bp.update(&boxes, UpdateStrategy::Refit);
+                let serial = pairs_of(&bp);
+                assert_eq!(serial, brute_pairs(&boxes), "{n} boxes");
+                if n == 3000 {
+                    assert!(
+                        serial.len() > 1000,
+                        "the large scene overlaps: {}",
+                        serial.len()
+                    );
+                }
+                for threads in [1, 2, 3] {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    let mut parallel = Vec::new();
+                    pool.install(|| bp.find_pairs_parallel(&mut parallel));
+                    assert_eq!(parallel, serial, "{n} boxes, {threads} threads");
+                }
+            }
         }
     }
 

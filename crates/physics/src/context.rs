@@ -270,6 +270,14 @@ const APART_SLACK: f32 = 1.0e-4;
 /// finds apart too.
 const PLANE_CULL_SLACK: f32 = 1.0e-4;
 
+/// Fewest tree proxies for which the pair search runs on the rayon pool (below, the
+/// hand-off costs more than the search: a humanoid's 19 proxies take a few microseconds).
+const PARALLEL_PAIRS_MIN_PROXIES: usize = 512;
+
+/// Fewest solved manifolds for which the contact constraints are prepared on the rayon
+/// pool.
+const PARALLEL_PREPARE_MIN: usize = 256;
+
 /// Sorted lists searched by [`seek`].
 trait Keyed {
     fn key(&self) -> (u64, u64, u32);
@@ -348,7 +356,6 @@ pub(crate) struct Scratch {
     pub partner_start: Vec<u32>,
     pub partner_fill: Vec<u32>,
     pub partners: Vec<u32>,
-    pub inputs: Vec<ContactInput>,
     pub contacts_back: Vec<Contact>,
     pub apart_back: Vec<ApartPair>,
     /// Validation's body list (entity bits by entity id, 0 where none).
@@ -1028,7 +1035,11 @@ impl PhysicsContext {
         }
         self.broadphase.update(&s.bvh_aabbs, UpdateStrategy::Refit);
         s.pairs.clear();
-        self.broadphase.find_pairs(&mut s.pairs);
+        if self.settings.parallel && s.bvh_aabbs.len() >= PARALLEL_PAIRS_MIN_PROXIES {
+            self.broadphase.find_pairs_parallel(&mut s.pairs);
+        } else {
+            self.broadphase.find_pairs(&mut s.pairs);
+        }
         for pair in s.pairs.iter_mut() {
             let (p, q) = (s.bvh_proxy[pair.0 as usize], s.bvh_proxy[pair.1 as usize]);
             *pair = (p.min(q), p.max(q));
@@ -1193,7 +1204,9 @@ impl PhysicsContext {
         let joint_hertz = settings.effective_joint_hertz(h * settings.substeps.max(1) as f32);
         let joint_soft = Softness::from_frequency(joint_hertz, settings.joint_damping_ratio, h);
 
-        s.contact_constraints.clear();
+        // Which contacts are solved (serial, cheap), then their constraints, each from its
+        // own contact alone: on the rayon pool for a large world, in the same order either
+        // way, so the result does not depend on the thread count.
         s.contact_of_constraint.clear();
         for (ci, c) in self.contacts.iter().enumerate() {
             let (ia, ib) = (
@@ -1207,28 +1220,38 @@ impl PhysicsContext {
             if pa == u32::MAX || pb == u32::MAX {
                 continue;
             }
+            s.contact_of_constraint.push(ci as u32);
+        }
+        let contacts = &self.contacts;
+        let prepare = |ci: u32| {
+            let c = &contacts[ci as usize];
+            let (ia, ib) = (
+                s.dense_of[c.entity_a.id() as usize] as usize,
+                s.dense_of[c.entity_b.id() as usize] as usize,
+            );
+            let (pa, pb) = (s.body_proxy[ia], s.body_proxy[ib]);
             let (ca, cb) = (
                 &s.proxy_collider[pa as usize],
                 &s.proxy_collider[pb as usize],
             );
-            s.inputs.clear();
+            let mut inputs = [ContactInput::default(); MAX_MANIFOLD_POINTS];
             for (k, p) in c.manifold.points().iter().enumerate() {
                 let imp = if settings.warm_starting {
                     c.impulses[k]
                 } else {
                     PointImpulse::default()
                 };
-                s.inputs.push(ContactInput {
+                inputs[k] = ContactInput {
                     world_point: p.point,
                     separation: p.separation,
                     normal_impulse: imp.normal,
                     friction_impulse: imp.friction,
                     anchor: c.impulses[k].anchor,
-                });
+                };
             }
             let against_static =
                 s.solver_bodies[ia].inv_mass == 0.0 || s.solver_bodies[ib].inv_mass == 0.0;
-            s.contact_constraints.push(ContactConstraint::prepare(
+            ContactConstraint::prepare(
                 ia as u32,
                 ib as u32,
                 &s.solver_bodies[ia],
@@ -1236,7 +1259,7 @@ impl PhysicsContext {
                 s.world_com[ia],
                 s.world_com[ib],
                 c.manifold.normal,
-                &s.inputs,
+                &inputs[..c.manifold.points().len()],
                 (ca.friction * cb.friction).max(0.0).sqrt(),
                 ca.restitution.max(cb.restitution),
                 ca.rolling_resistance.max(cb.rolling_resistance)
@@ -1246,8 +1269,18 @@ impl PhysicsContext {
                 } else {
                     contact_soft
                 },
-            ));
-            s.contact_of_constraint.push(ci as u32);
+            )
+        };
+        if settings.parallel && s.contact_of_constraint.len() >= PARALLEL_PREPARE_MIN {
+            use rayon::prelude::*;
+            s.contact_of_constraint
+                .par_iter()
+                .map(|&ci| prepare(ci))
+                .collect_into_vec(&mut s.contact_constraints);
+        } else {
+            s.contact_constraints.clear();
+            s.contact_constraints
+                .extend(s.contact_of_constraint.iter().map(|&ci| prepare(ci)));
         }
 
         s.joint_constraints.clear();
@@ -1720,7 +1753,6 @@ impl Scratch {
         total += c(&self.partner_start);
         total += c(&self.partner_fill);
         total += c(&self.partners);
-        total += c(&self.inputs);
         total += c(&self.contacts_back);
         total += c(&self.apart_back);
         total += c(&self.valid_bodies);

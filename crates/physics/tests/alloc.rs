@@ -104,6 +104,60 @@ fn a_settled_heap_steps_without_allocating() {
     );
 }
 
+/// A world large enough for the parallel pair search and the parallel contact preparation
+/// (30 ragdolls in ten heaps: over 512 proxies, over 256 manifolds) steps in a rayon pool
+/// without allocating once settled, as the small heap does.
+#[test]
+fn a_large_settled_world_steps_in_parallel_without_allocating() {
+    let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
+    let mut world = hecs::World::new();
+    scenes::spawn_ground(&mut world);
+    let options = HumanoidOptions {
+        can_sleep: false,
+        ..HumanoidOptions::default()
+    };
+    for k in 0..30 {
+        let (heap, level) = (k / 3, k % 3);
+        let at = Pose::new(
+            Vec3::new(
+                4.0 * heap as f32 + 0.2 * level as f32,
+                0.6 + 0.5 * level as f32,
+                0.0,
+            ),
+            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        );
+        scenes::spawn_capsule_humanoid(&mut world, &at, options).unwrap();
+    }
+    let mut physics = PhysicsContext::new(Settings {
+        sleeping: false,
+        parallel: true,
+        ..Settings::default()
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let (n, stats) = pool.install(|| {
+        for _ in 0..3 {
+            steps(&mut physics, &mut world);
+        }
+        count_allocations(|| {
+            steps(&mut physics, &mut world);
+            physics.step(&mut world, 1.0 / 60.0).unwrap()
+        })
+    });
+    assert!(
+        stats.candidate_pairs > 0 && world.len() > 512 && stats.manifolds > 256,
+        "the world must be large enough for the parallel paths: {} entities, {} manifolds",
+        world.len(),
+        stats.manifolds
+    );
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 121 parallel steps of a large settled world"
+    );
+}
+
 /// The buffers stop growing once the world stops changing: the memory report's buffer bytes
 /// are the same after 120 more steps of a settled heap, and the per-item figures are those of
 /// the solver's arrays.
