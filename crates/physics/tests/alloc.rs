@@ -137,6 +137,10 @@ fn a_large_settled_world_steps_in_parallel_without_allocating() {
         .num_threads(2)
         .build()
         .unwrap();
+    let colliders = world
+        .query::<&marionette_physics::Collider>()
+        .iter()
+        .count();
     let (n, stats) = pool.install(|| {
         for _ in 0..3 {
             steps(&mut physics, &mut world);
@@ -147,9 +151,8 @@ fn a_large_settled_world_steps_in_parallel_without_allocating() {
         })
     });
     assert!(
-        stats.candidate_pairs > 0 && world.len() > 512 && stats.manifolds > 256,
-        "the world must be large enough for the parallel paths: {} entities, {} manifolds",
-        world.len(),
+        colliders > 512 && stats.manifolds > 256,
+        "the world must be large enough for the parallel paths: {colliders} colliders, {} manifolds",
         stats.manifolds
     );
     assert_eq!(

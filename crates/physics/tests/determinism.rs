@@ -72,6 +72,64 @@ fn restore_into_a_changed_world_is_refused() {
     assert_eq!(state_hash(&s.world), before, "nothing changed");
 }
 
+/// A world large enough for the parallel pair search and contact preparation (30 ragdolls
+/// dropped in ten heaps: 571 proxies, over 256 manifolds once they land) gives the serial
+/// run's state hash at every step on pools of 1, 2 and 3 threads.
+#[test]
+fn a_large_world_does_not_depend_on_threads() {
+    use marionette_physics::glam::Quat;
+    let run = |parallel: bool, threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut world = hecs::World::new();
+            scenes::spawn_ground(&mut world);
+            for k in 0..30 {
+                let (heap, level) = (k / 3, k % 3);
+                let at = Pose::new(
+                    Vec3::new(
+                        4.0 * heap as f32 + 0.2 * level as f32,
+                        0.6 + 0.5 * level as f32,
+                        0.3 * (heap % 2) as f32,
+                    ),
+                    Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+                );
+                scenes::spawn_capsule_humanoid(&mut world, &at, HumanoidOptions::default())
+                    .unwrap();
+            }
+            let mut context =
+                marionette_physics::PhysicsContext::new(marionette_physics::Settings {
+                    sleeping: false,
+                    parallel,
+                    ..Default::default()
+                });
+            let mut hashes = Vec::new();
+            let mut most_manifolds = 0;
+            for _ in 0..120 {
+                let stats = context.step(&mut world, 1.0 / 60.0).unwrap();
+                most_manifolds = most_manifolds.max(stats.manifolds);
+                hashes.push(state_hash(&world));
+            }
+            let colliders = world
+                .query::<&marionette_physics::Collider>()
+                .iter()
+                .count();
+            (hashes, most_manifolds, colliders)
+        })
+    };
+    let (serial, manifolds, colliders) = run(false, 1);
+    assert!(
+        colliders > 512 && manifolds > 256,
+        "large enough for the parallel paths: {colliders} colliders, {manifolds} manifolds"
+    );
+    for threads in [1, 2, 3] {
+        let (parallel, _, _) = run(true, threads);
+        assert_eq!(parallel, serial, "{threads} threads");
+    }
+}
+
 /// Several islands (the humanoid on the stack, three humanoids apart, two boxes on one moving
 /// kinematic slab, a free-flying ball) stepped serially, and in parallel on pools of 1, 2 and
 /// 3 threads: every step's state hash is the same. The solver splits the step by island (a
