@@ -274,8 +274,8 @@ const PLANE_CULL_SLACK: f32 = 1.0e-4;
 /// hand-off costs more than the search: a humanoid's 19 proxies take a few microseconds).
 const PARALLEL_PAIRS_MIN_PROXIES: usize = 512;
 
-/// Fewest solved manifolds for which the contact constraints are prepared on the rayon
-/// pool.
+/// Fewest solved manifolds (joints) for which the contact constraints (the joints'
+/// effective masses) are prepared on the rayon pool.
 const PARALLEL_PREPARE_MIN: usize = 256;
 
 /// Sorted lists searched by [`seek`].
@@ -1299,6 +1299,9 @@ impl PhysicsContext {
                 .map(|(e, _)| e),
         );
         let sorted = order.windows(2).all(|w| w[0].to_bits() < w[1].to_bits());
+        // The joints' effective masses (most of their preparation, and from the bodies
+        // alone) on the rayon pool for a large world; the rest reads the ECS, serially.
+        let masses_in_parallel = settings.parallel && order.len() >= PARALLEL_PREPARE_MIN;
         let joint_impulses = &self.joint_impulses;
         let mut add = |entity: hecs::Entity, joint: &Joint| {
             if joint.broken {
@@ -1328,7 +1331,9 @@ impl PhysicsContext {
                 impulses,
                 &joint_params,
             );
-            jc.prepare_masses(&s.solver_bodies);
+            if !masses_in_parallel {
+                jc.prepare_masses(&s.solver_bodies);
+            }
             s.joint_constraints.push(jc);
             s.joint_entities.push(entity);
             s.joint_thresholds.push(JointThresholds::of(joint));
@@ -1346,6 +1351,13 @@ impl PhysicsContext {
             }
         }
         s.joint_order = order;
+        if masses_in_parallel {
+            use rayon::prelude::*;
+            let bodies = &s.solver_bodies;
+            s.joint_constraints
+                .par_iter_mut()
+                .for_each(|jc| jc.prepare_masses(bodies));
+        }
     }
 
     fn store_impulses(&mut self, world: &hecs::World) {
