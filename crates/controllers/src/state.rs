@@ -230,7 +230,9 @@ fn segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f32 {
 /// vertices; deterministic for the same input order.
 pub fn convex_hull_2d(points: &[Vec2]) -> Vec<Vec2> {
     let mut p: Vec<Vec2> = points.iter().copied().filter(|q| q.is_finite()).collect();
-    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    // Unstable is enough: points that compare equal have the same bits (total order), so
+    // their order cannot show in the output.
+    p.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     p.dedup_by(|a, b| (*a - *b).length_squared() < 1e-12);
     if p.len() < 3 {
         return p;
@@ -382,9 +384,8 @@ impl CharacterState {
         let (mut mass, mut moment, mut momentum) = (0.0f32, Vec3::ZERO, Vec3::ZERO);
         for (i, &e) in character.bodies.iter().enumerate() {
             let missing = || ControllerError::MissingEntity(character.part_names[i].clone());
-            let body = world.get::<&RigidBody>(e).map_err(|_| missing())?;
-            let pose = *world.get::<&Pose>(e).map_err(|_| missing())?;
-            let world_vel = *world.get::<&Velocity>(e).map_err(|_| missing())?;
+            let mut query = world.query_one::<(&RigidBody, &Pose, &Velocity)>(e);
+            let (body, &pose, &world_vel) = query.get().map_err(|_| missing())?;
             let vel = Velocity {
                 linear: world_vel.linear * inv_s,
                 angular: world_vel.angular * inv_s,
