@@ -59,7 +59,7 @@ use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{OrientationDrive, Spring};
 use serde::{Deserialize, Serialize};
 
-use crate::balance::human_torque_cap;
+use crate::balance::{BalanceController, human_torque_cap};
 use crate::controller::{ControlContext, Controller, Goal, Status};
 use crate::error::{ControllerError, check_params};
 
@@ -158,6 +158,20 @@ pub enum Phase {
     /// Kneel-sit with the trunk upright over the thighs, the hands off the ground: the body
     /// rests on its shins, the COM over them.
     KneelUp,
+    /// The toes tucked under from the kneel-sit: the ankles dorsiflexed so each foot stands
+    /// on its front edge, the hands still down.
+    TuckToes,
+    /// The back arched (spine and chest flexed), hips and knees fully flexed: the knees
+    /// lift, the body on hands and toes.
+    Arch,
+    /// The arms push the body back (shoulder flexion) until the COM is over the toes.
+    PushBack,
+    /// Heels down into a squat, the arms forward, the hands off the ground.
+    Crouch,
+    /// Knees and hips extend, the trunk rises; the ankles keep the COM over the feet.
+    Rise,
+    /// Standing: held until balance's entry conditions hold, then it succeeds.
+    Stand,
     /// Tall kneel: the hips rise (knees at 125 degrees, the thighs 35 degrees back from
     /// upright), the trunk upright, the COM about 0.1 m behind the knees. The last phase:
     /// it is held.
@@ -337,6 +351,85 @@ fn spec(phase: Phase) -> PhaseSpec {
             timeout_s: 3.0,
             ..Default::default()
         },
+        Phase::TuckToes => PhaseSpec {
+            pose: KeyPose {
+                shoulder: [0.0, -60.0, 20.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            pitch_deg: Some(0.0),
+            ramp_s: 0.6,
+            timeout_s: 2.0,
+            ..Default::default()
+        },
+        Phase::Arch => PhaseSpec {
+            pose: KeyPose {
+                spine: [0.0, -40.0, 0.0],
+                chest: [0.0, -40.0, 0.0],
+                shoulder: [0.0, -60.0, 20.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -120.0, 30.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            level: true,
+            ramp_s: 1.0,
+            timeout_s: 3.0,
+            ..Default::default()
+        },
+        Phase::PushBack => {
+            // sh, ramp, knee, hip_abd, hip_twist, ankle_twist, ankle_z, ankle_y, hip_flex
+            let v: Vec<f32> = std::env::var("PB").unwrap_or("-85,2.0,135,40,30,-30,0,-20,-120,-40".into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG
+            PhaseSpec {
+            pose: KeyPose {
+                spine: [0.0, v[9], 0.0],
+                chest: [0.0, v[9], 0.0],
+                shoulder: if v[0] > 0.0 { [0.0, -90.0 * v[0].to_radians().sin(), -90.0 * v[0].to_radians().cos()] } else { [0.0, v[0], 20.0] },
+                elbow: [0.0, -5.0, 0.0],
+                hip: [v[4], v[8], v[3]],
+                knee: [0.0, v[2], 0.0],
+                ankle: [v[5], v[7], v[6]],
+                neck: [0.0, 20.0, 0.0],
+                ..Default::default()
+            },
+            level: true,
+            ramp_s: v[1],
+            timeout_s: 8.0,
+            ..Default::default()
+        }},
+        Phase::Crouch | Phase::Rise | Phase::Stand => {
+            let (key, def) = match phase {
+                Phase::Crouch => ("CR", "-90,0,-115,20,100,-10,-30,-30,999,0.8"),
+                Phase::Rise => ("RI", "-70,-20,-60,10,40,0,-10,-10,999,1.0"),
+                _ => ("ST", "-30,-60,-5,5,5,0,0,0,999,1.0"),
+            };
+            // sh_flex, sh_abd, hip, hip_abd, knee, ankle, spine, chest, pitch(999 none), ramp
+            let v: Vec<f32> = std::env::var(key).unwrap_or(def.into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG
+            let extra: Vec<f32> = std::env::var(format!("{key}X")).unwrap_or("0,0".into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG hip twist, ankle twist
+            PhaseSpec {
+            pose: KeyPose {
+                spine: [0.0, v[6], 0.0],
+                chest: [0.0, v[7], 0.0],
+                shoulder: if v[0] > 0.0 { [0.0, -90.0 * v[0].to_radians().sin(), -90.0 * v[0].to_radians().cos()] } else { [0.0, v[0], v[1]] },
+                elbow: [0.0, -5.0, 0.0],
+                hip: [extra[0], v[2], v[3]],
+                knee: [0.0, v[4], 0.0],
+                ankle: [extra[1], v[5], 0.0],
+                ..Default::default()
+            },
+            pitch_deg: if v[8] > 900.0 { None } else { Some(v[8]) },
+            level: true,
+            hips_only: true,
+            ramp_s: v[9],
+            timeout_s: if phase == Phase::Stand { f32::INFINITY } else { 3.0 },
+            ..Default::default()
+        }},
         // Knees at 125 (the thighs 35 degrees back from upright: the hips stay about 0.15 m
         // behind the knees, the COM about as far) and hips at 30, so the trunk is upright.
         // Joints and the roll hold only: a world-frame pitch hold, reacted across the hips,
@@ -367,8 +460,14 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
-        Phase::AllFours => Some(Phase::SitBack),
+        Phase::AllFours => Some(if std::env::var_os("FROM4").is_some() { Phase::TuckToes } else { Phase::SitBack }), // DEBUG
         Phase::SitBack => Some(Phase::KneelUp),
+        Phase::TuckToes => Some(Phase::Arch),
+        Phase::Arch => Some(Phase::PushBack),
+        Phase::PushBack => Some(Phase::Crouch),
+        Phase::Crouch => Some(Phase::Rise),
+        Phase::Rise => Some(Phase::Stand),
+        Phase::Stand => None,
         Phase::KneelUp => Some(Phase::TallKneel),
         Phase::TallKneel => None,
     }
@@ -508,6 +607,13 @@ pub struct GetUpController {
     failed: bool,
     /// Explicit torques of this step per joint, summed before they are capped.
     torques: Vec<Vec3>,
+    /// The ankle strategy on the feet (balance's, default parameters): it keeps the COM over
+    /// the feet from the crouch on, and its entry conditions are when the get-up succeeds.
+    balance: BalanceController,
+    /// The crouch's knee target (degrees), moved by the COM's place over the toes.
+    crouch_knee: Option<f32>,
+    /// Whether `balance` has been activated for this get-up's time on the feet.
+    on_feet: bool,
 }
 
 impl GetUpController {
@@ -528,6 +634,9 @@ impl GetUpController {
             right_up: false,
             failed: false,
             torques: Vec::new(),
+            balance: BalanceController::default(),
+            crouch_knee: None,
+            on_feet: false,
         })
     }
 
@@ -574,6 +683,7 @@ impl GetUpController {
         }
         self.phase = Some(phase);
         self.phase_start = s.time;
+        if std::env::var_os("GETUP_DEBUG").is_some() { eprintln!("DEBUG phase {:?} at {:.2}", phase, s.time); } // DEBUG
         let (forward, up) = Self::pelvis_axes(ctx)?;
         self.pitch_from = up.y.clamp(-1.0, 1.0).asin();
         // The body rolls towards its lower side. Its left is up x forward; a rotation by +a
@@ -687,6 +797,25 @@ impl GetUpController {
         Ok(())
     }
 
+    /// How far the COM is ahead of the feet's front edge along the body's heading now (m),
+    /// and its speed that way (m/s). The heading: the pelvis's up and forward axes, level.
+    fn com_ahead_of_toes(&self, ctx: &ControlContext) -> Result<(f32, f32), ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        let h = Vec3::new(forward.x + up.x, 0.0, forward.z + up.z).normalize_or(Vec3::Z);
+        let mut front = 0.0;
+        for (f, &part) in c.feet.iter().enumerate() {
+            let pose = s.body_poses[part];
+            let most = c.foot_soles[f]
+                .iter()
+                .map(|v| pose.transform_point(*v).dot(h))
+                .fold(f32::NEG_INFINITY, f32::max);
+            front += most / c.feet.len().max(1) as f32;
+        }
+        Ok((s.com.dot(h) - front, s.com_velocity.dot(h)))
+    }
+
     /// The measured condition that ends `phase`.
     fn phase_done(&self, ctx: &ControlContext, phase: Phase, elapsed: f32) -> bool {
         let s = ctx.state();
@@ -715,11 +844,47 @@ impl GetUpController {
                     && s.com_velocity.length() < 0.25;
                 ramp && trunk_free && s.com_height > 0.3 && settled
             }
-            Phase::SitBack => ramp,
+            Phase::SitBack | Phase::TuckToes => ramp,
+            // The knees off the ground: on hands and toes.
+            Phase::Arch => ramp && self.only_touching(ctx, &["hand", "forearm"]),
+            // The COM nearly over the toes.
+            Phase::PushBack => match std::env::var("PBSTOP") { // DEBUG
+                Ok(v) => { let stop: f32 = v.parse().unwrap(); self.com_ahead_of_toes(ctx).is_ok_and(|(x, v)| x + 0.3 * v < stop) }
+                Err(_) => ramp && s.non_foot_contacts.is_empty() && s.com_velocity.length() < std::env::var("PBV").map_or(0.25, |x| x.parse().unwrap()),
+            },
+            Phase::Crouch => self.crouch_knee.is_some_and(|k| k <= spec(phase).pose.knee[1] + 1.0),
+            Phase::Rise => ramp,
+            Phase::Stand => false,
             // The hands off the ground: on the shins alone.
             Phase::KneelUp => ramp && self.only_touching(ctx, &["shin", "foot"]),
             Phase::TallKneel => false,
         }
+    }
+
+    fn debug(&self, ctx: &ControlContext, phase: Phase, now: f32) { // DEBUG
+        let c = ctx.character();
+        let s = ctx.state();
+        let (fw, upv) = Self::pelvis_axes(ctx).unwrap();
+        let h = Vec3::new(fw.x + upv.x, 0.0, fw.z + upv.z).normalize();
+        let ang = |n: &str| c.part(n).and_then(|k| c.joint_of_child(k)).map(|j| s.joints[j].angles * (180.0 / std::f32::consts::PI)).unwrap_or(Vec3::ZERO);
+        let along = |n: &str| c.part(n).map(|k| s.body_coms[k].dot(h)).unwrap_or(0.0);
+        let f = |v: Vec3| format!("{:4.0},{:4.0},{:4.0}", v.x, v.y, v.z);
+        let toe = c.part("foot_l").map(|k| { let p = s.body_poses[k]; c.foot_soles[0].iter().map(|v| p.transform_point(*v)).fold(f32::NEG_INFINITY, |m, v| m.max(v.dot(h))) }).unwrap_or(0.0);
+        let names: Vec<&str> = s.non_foot_contacts.iter().map(|&k| c.part_names[k].as_str()).collect();
+        let (_, up) = Self::pelvis_axes(ctx).unwrap();
+        let jp = |n: &str| { let k = c.part(n).unwrap(); let j = c.joint_of_child(k).unwrap(); let p = anchor(ctx, j).unwrap(); format!("{:.2}/{:.2}", p.dot(h), p.y) };
+        let sole = { let k = c.part("foot_l").unwrap(); let p = s.body_poses[k]; let pts: Vec<Vec3> = c.foot_soles[0].iter().map(|v| p.transform_point(*v)).collect(); let lo = pts.iter().fold(Vec3::splat(f32::INFINITY), |m, v| if v.y < m.y { *v } else { m }); let hi = pts.iter().fold(Vec3::splat(f32::NEG_INFINITY), |m, v| if v.y > m.y { *v } else { m }); format!("lo {:.2}/{:.2} hi {:.2}/{:.2}", lo.dot(h), lo.y, hi.dot(h), hi.y) };
+        eprintln!("D {:5.2} {:?} pitch {:3.0} | hip {} knee {} ank {} sh {} sp {} ch {} | ankJ {} kneeJ {} hipJ {} sole {} COM {:.2}/{:.2} hand {:.2} v {:.2} edge {:.2} feet {:?} {:?}",
+            now, phase, up.y.clamp(-1.0,1.0).asin().to_degrees(), f(ang("thigh_l")), f(ang("shin_l")), f(ang("foot_l")), f(ang("upper_arm_l")), f(ang("spine")), f(ang("chest")),
+            jp("foot_l"), jp("shin_l"), jp("thigh_l"), sole, s.com.dot(h), s.com.y, along("hand_l"), s.com_velocity.length(), s.com_to_support_edge, s.feet_on_ground, names);
+        let _ = toe;
+        let fl = c.part("foot_l").unwrap();
+        let fp = s.body_poses[fl];
+        let fj = c.joint_of_child(fl).unwrap();
+        let fr = fp.rotation * ctx.joint(fj).unwrap().local_frame_b.rotation;
+        let hts: Vec<String> = c.foot_soles[0].iter().map(|v| format!("{:.2}", fp.transform_point(*v).y)).collect();
+        let sup: Vec<String> = s.foot_supports.iter().map(|p| format!("{}v", p.vertices.len())).collect();
+        eprintln!("F footX {:.2},{:.2},{:.2} footZ {:.2},{:.2},{:.2} soleY [{}] sup {:?}", (fr * Vec3::X).dot(h), (fr*Vec3::X).y, (fr*Vec3::X).cross(h).y, (fr*Vec3::Z).x, (fr*Vec3::Z).y, (fr*Vec3::Z).z, hts.join(" "), sup);
     }
 
     /// Whether every part touching the ground other than the feet is named with one of
@@ -749,6 +914,8 @@ impl Controller for GetUpController {
     fn status(&self, ctx: &ControlContext) -> Status {
         if self.failed || ctx.state().time - self.start > self.params.max_time_s {
             Status::Failed
+        } else if self.phase == Some(Phase::Stand) && self.balance.bid(ctx, &Goal::Stand) > 0.0 {
+            Status::Succeeded
         } else {
             Status::Running
         }
@@ -798,6 +965,8 @@ impl Controller for GetUpController {
         self.heading = Vec2::new(up.x, up.z).try_normalize().unwrap_or(Vec2::Y);
         self.start = s.time;
         self.failed = false;
+        self.on_feet = false;
+        self.crouch_knee = None;
         let first = match lying {
             Lying::Prone => Phase::Flatten,
             Lying::Supine => Phase::SitUp,
@@ -805,7 +974,7 @@ impl Controller for GetUpController {
         self.enter(ctx, first)
     }
 
-    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+    fn step(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
         let Some(mut phase) = self.phase else {
             return Ok(());
         };
@@ -827,11 +996,43 @@ impl Controller for GetUpController {
         } else if now - self.phase_start > spec(phase).timeout_s {
             self.failed = true;
         }
-        let sp = spec(phase);
+        if std::env::var_os("GETUP_DEBUG").is_some() { static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0); if N.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % 6 == 0 { self.debug(ctx, phase, now); } } // DEBUG
+        let mut sp = spec(phase);
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
+        if phase == Phase::PushBack && std::env::var_os("PBF").is_some() {
+            // The arms push the body back while the COM (predicted) is ahead of `x*`.
+            let (x, v) = self.com_ahead_of_toes(ctx)?;
+            let g: Vec<f32> = std::env::var("PBF").unwrap().split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG theta0, x*, k, T, min, max
+            let theta = (g[0] + g[2] * (x + g[3] * v - g[1])).clamp(g[4], g[5]);
+            let t = theta.to_radians();
+            sp.pose.shoulder = [0.0, -90.0 * t.sin(), -90.0 * t.cos()];
+            if std::env::var_os("GETUP_DEBUG").is_some() { eprintln!("P x {x:.3} v {v:.2} theta {theta:.0}"); }
+        }
+        if phase == Phase::Crouch {
+            // The knees extend as the COM falls behind the toes (extending moves it forward,
+            // the heels lowering moves it back): the COM stays over the toes while the heels
+            // come down.
+            let (x, v) = self.com_ahead_of_toes(ctx)?;
+            let g: Vec<f32> = std::env::var("CRG").unwrap_or("-0.01,20,2000,300,135".into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG
+            let rate = (g[1] + g[2] * (g[0] - x) - g[3] * v).clamp(-60.0, 150.0);
+            if self.crouch_knee.is_none() { self.crouch_knee = Some(g[4]); }
+            let k = (self.crouch_knee.unwrap() - rate * dt).clamp(sp.pose.knee[1], 135.0);
+            self.crouch_knee = Some(k);
+            sp.pose.knee[1] = k;
+            if std::env::var_os("GETUP_DEBUG").is_some() { eprintln!("C x {x:.3} v {v:.2} rate {rate:.0} knee {k:.0}"); }
+        }
+        let feet_phase = matches!(phase, Phase::Stand) || (phase == Phase::Rise && std::env::var_os("RIBAL").is_some());
+        if feet_phase && !self.on_feet {
+            self.balance.activate(ctx)?;
+            self.on_feet = true;
+        }
         self.torques.iter_mut().for_each(|t| *t = Vec3::ZERO);
         for j in 0..self.joints.len() {
             let d = self.joints[j];
+            if feet_phase && d.role == Role::Ankle {
+                // The ankles are balance's: a damping drive and its explicit torque.
+                continue;
+            }
             let pose = match sp.upper_side {
                 Some(upper) if d.right == self.right_up => upper,
                 _ => sp.pose,
@@ -878,6 +1079,9 @@ impl Controller for GetUpController {
                 ctx.add_joint_torque(j, t)?;
             }
         }
+        if feet_phase {
+            self.balance.step_on(ctx, dt, None, None, false)?;
+        }
         Ok(())
     }
 
@@ -886,6 +1090,8 @@ impl Controller for GetUpController {
             // Errors here mean the joint is gone; there is nothing left to remove then.
             let _ = ctx.reset_drives(j);
         }
+        self.balance.deactivate(ctx);
+        self.on_feet = false;
         self.joints.clear();
         self.torques.clear();
         self.phase = None;
