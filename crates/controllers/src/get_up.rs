@@ -151,31 +151,22 @@ pub enum Phase {
     Hands,
     /// Straight arms: hands and knees under the body, the trunk off the ground.
     AllFours,
-    /// Sitting back: hips and knees fully flexed, the hips go back towards the heels while
-    /// the hands still push against the ground: the COM comes back from the hands to just
-    /// behind the knees.
-    SitBack,
-    /// Kneel-sit with the trunk upright over the thighs, the hands off the ground: the body
-    /// rests on its shins, the COM over them.
-    KneelUp,
-    /// The toes tucked under from the kneel-sit: the ankles dorsiflexed so each foot stands
-    /// on its front edge, the hands still down.
+    /// The toes tucked under (ankles dorsiflexed to their limit), still on hands and knees:
+    /// each foot stands on its front edge behind the knee.
     TuckToes,
-    /// The back arched (spine and chest flexed), hips and knees fully flexed: the knees
-    /// lift, the body on hands and toes.
+    /// The back rounded (spine and chest flexed), hips and knees fully flexed: the knees
+    /// come off the ground, the body rests on hands and toes.
     Arch,
-    /// The arms push the body back (shoulder flexion) until the COM is over the toes.
+    /// The arms push the body back (the shoulders flex towards the head) until the COM,
+    /// predicted 0.3 s ahead, is over the front edge of the feet: a squat on the toes, the
+    /// hands on the ground or just off it.
     PushBack,
-    /// Heels down into a squat, the arms forward, the hands off the ground.
-    Crouch,
-    /// Knees and hips extend, the trunk rises; the ankles keep the COM over the feet.
+    /// Fast (0.5 s) up to standing from the squat, the arms swinging down; the ankles are
+    /// balance's (its ankle strategy keeps the COM over the feet).
     Rise,
-    /// Standing: held until balance's entry conditions hold, then it succeeds.
+    /// Standing, ankles held at neutral, hips a little flexed; it succeeds once balance's
+    /// entry conditions hold with a 3 cm margin and the COM is slower than 0.15 m/s.
     Stand,
-    /// Tall kneel: the hips rise (knees at 125 degrees, the thighs 35 degrees back from
-    /// upright), the trunk upright, the COM about 0.1 m behind the knees. The last phase:
-    /// it is held.
-    TallKneel,
 }
 
 /// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
@@ -313,44 +304,9 @@ fn spec(phase: Phase) -> PhaseSpec {
             timeout_s: 2.0,
             ..Default::default()
         },
-        // Hips and knees fully flexed (the hips go back over the heels), the arms pushing
-        // forward against the ground (shoulders towards 100): the COM comes back from the
-        // hands to just behind the knees. No pitch hold: the trunk's hold, reacted across
-        // the hips, opposed the hip flexion and the hips stayed at 90. Only the roll is
-        // held (knees drawn together, the body tipped over sideways). Knees apart 25.
-        Phase::SitBack => PhaseSpec {
-            pose: KeyPose {
-                shoulder: [0.0, -100.0, 0.0],
-                elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -120.0, 25.0],
-                knee: [0.0, 135.0, 0.0],
-                ankle: [0.0, 40.0, 0.0],
-                neck: [0.0, 20.0, 0.0],
-                ..Default::default()
-            },
-            level: true,
-            hips_only: true,
-            ramp_s: 1.6,
-            timeout_s: 3.0,
-            ..Default::default()
-        },
-        // The trunk upright over the thighs (hips 45: the knees at their 135-degree limit
-        // hold the thighs 45 degrees above the shins), the arms down in front.
-        Phase::KneelUp => PhaseSpec {
-            pose: KeyPose {
-                shoulder: [0.0, -60.0, -40.0],
-                elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, -45.0, 25.0],
-                knee: [0.0, 135.0, 0.0],
-                ankle: [0.0, 40.0, 0.0],
-                ..Default::default()
-            },
-            pitch_deg: Some(85.0),
-            hips_only: true,
-            ramp_s: 1.2,
-            timeout_s: 3.0,
-            ..Default::default()
-        },
+        // From all fours the ankles go to their dorsiflexion limit: the feet stand on their
+        // front edges behind the knees. The shoulders lean the chest forward over the hands
+        // (60 degrees instead of all fours' 80), unloading the knees.
         Phase::TuckToes => PhaseSpec {
             pose: KeyPose {
                 shoulder: [0.0, -60.0, 20.0],
@@ -366,6 +322,11 @@ fn spec(phase: Phase) -> PhaseSpec {
             timeout_s: 2.0,
             ..Default::default()
         },
+        // Spine and chest flexed 40 each, hips 120 (abducted 30: the thighs beside the
+        // belly), knees 135: with hands and toes on the ground the rounded back draws them
+        // together and the knees lift (seed 81's third forward fall: knees 0.24 m up,
+        // the COM 0.29 m ahead of the toes, hands 0.67 m ahead, standing still). Only the
+        // roll is held.
         Phase::Arch => PhaseSpec {
             pose: KeyPose {
                 spine: [0.0, -40.0, 0.0],
@@ -383,75 +344,83 @@ fn spec(phase: Phase) -> PhaseSpec {
             timeout_s: 3.0,
             ..Default::default()
         },
-        Phase::PushBack => {
-            // sh, ramp, knee, hip_abd, hip_twist, ankle_twist, ankle_z, ankle_y, hip_flex
-            let v: Vec<f32> = std::env::var("PB").unwrap_or("-85,2.0,135,40,30,-30,0,-20,-120,-40".into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG
-            PhaseSpec {
+        // The legs and back as in the arch; the shoulders' target is set every step from
+        // the COM's place over the toes (`push_back_shoulder`), this pose's is a default.
+        Phase::PushBack => PhaseSpec {
             pose: KeyPose {
-                spine: [0.0, v[9], 0.0],
-                chest: [0.0, v[9], 0.0],
-                shoulder: if v[0] > 0.0 { [0.0, -90.0 * v[0].to_radians().sin(), -90.0 * v[0].to_radians().cos()] } else { [0.0, v[0], 20.0] },
+                spine: [0.0, -40.0, 0.0],
+                chest: [0.0, -40.0, 0.0],
+                shoulder: sagittal_shoulder(PUSH_BACK_BASE_DEG),
                 elbow: [0.0, -5.0, 0.0],
-                hip: [v[4], v[8], v[3]],
-                knee: [0.0, v[2], 0.0],
-                ankle: [v[5], v[7], v[6]],
+                hip: [0.0, -120.0, 30.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
             level: true,
-            ramp_s: v[1],
-            timeout_s: 8.0,
+            ramp_s: 1.5,
+            timeout_s: 6.0,
             ..Default::default()
-        }},
-        Phase::Crouch | Phase::Rise | Phase::Stand => {
-            let (key, def) = match phase {
-                Phase::Crouch => ("CR", "-90,0,-115,20,100,-10,-30,-30,999,0.8"),
-                Phase::Rise => ("RI", "-70,-20,-60,10,40,0,-10,-10,999,1.0"),
-                _ => ("ST", "-30,-60,-5,5,5,0,0,0,999,1.0"),
-            };
-            // sh_flex, sh_abd, hip, hip_abd, knee, ankle, spine, chest, pitch(999 none), ramp
-            let v: Vec<f32> = std::env::var(key).unwrap_or(def.into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG
-            let extra: Vec<f32> = std::env::var(format!("{key}X")).unwrap_or("0,0".into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG hip twist, ankle twist
-            PhaseSpec {
+        },
+        // Everything extends at once, fast, from the squat on the toes: started with the COM
+        // over the toes' edge the push goes straight up (started 0.1 m ahead of it, the
+        // COM ran forward 0.2-0.3 m and the body fell on its face; pushed back past the
+        // toes and held there, it fell on its back). Arms 30 degrees forward of hanging.
+        Phase::Rise => PhaseSpec {
             pose: KeyPose {
-                spine: [0.0, v[6], 0.0],
-                chest: [0.0, v[7], 0.0],
-                shoulder: if v[0] > 0.0 { [0.0, -90.0 * v[0].to_radians().sin(), -90.0 * v[0].to_radians().cos()] } else { [0.0, v[0], v[1]] },
+                shoulder: sagittal_shoulder(30.0),
                 elbow: [0.0, -5.0, 0.0],
-                hip: [extra[0], v[2], v[3]],
-                knee: [0.0, v[4], 0.0],
-                ankle: [extra[1], v[5], 0.0],
+                hip: [0.0, 0.0, 10.0],
+                knee: [0.0, 5.0, 0.0],
                 ..Default::default()
             },
-            pitch_deg: if v[8] > 900.0 { None } else { Some(v[8]) },
             level: true,
             hips_only: true,
-            ramp_s: v[9],
-            timeout_s: if phase == Phase::Stand { f32::INFINITY } else { 3.0 },
+            ramp_s: 0.5,
+            timeout_s: 3.0,
             ..Default::default()
-        }},
-        // Knees at 125 (the thighs 35 degrees back from upright: the hips stay about 0.15 m
-        // behind the knees, the COM about as far) and hips at 30, so the trunk is upright.
-        // Joints and the roll hold only: a world-frame pitch hold, reacted across the hips,
-        // tipped the thighs forward and the COM over the knees (the body fell onto its
-        // hands), and so did a lean that fed the COM's distance from the knees back into the
-        // pitch. The last phase: held until `max_time_s`.
-        Phase::TallKneel => PhaseSpec {
+        },
+        // Held until balance's entry conditions hold with a margin. The ankles at neutral
+        // by their drives (balance's ankle strategy here left the heels up and the COM at
+        // the toes' edge: the handovers that followed failed), hips flexed 10 (0 or 15:
+        // fewer standing; measured on seeds 81/82).
+        Phase::Stand => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, -60.0, -40.0],
-                elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, -30.0, 15.0],
-                knee: [0.0, 125.0, 0.0],
-                ankle: [0.0, 40.0, 0.0],
+                shoulder: sagittal_shoulder(60.0),
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -10.0, 5.0],
+                knee: [0.0, 5.0, 0.0],
                 ..Default::default()
             },
             level: true,
             hips_only: true,
-            ramp_s: 1.2,
+            ramp_s: 0.6,
             timeout_s: f32::INFINITY,
             ..Default::default()
         },
     }
+}
+
+/// Shoulder flexion of the push back at the start (degrees; see [`sagittal_shoulder`]):
+/// all fours' arms.
+const PUSH_BACK_BASE_DEG: f32 = 104.0;
+
+/// How far ahead the push back predicts the COM (s).
+const PREDICT_S: f32 = 0.3;
+
+/// The push back ends when the predicted COM is this far ahead of the toes' edge (m;
+/// negative: behind it). 0: the rise that followed ran the COM to the front edge of the
+/// feet; -0.02 and -0.03: fewer stood.
+const PUSH_BACK_STOP_M: f32 = -0.01;
+
+/// The shoulder angles (twist, swing Y, swing Z) that point the upper arm `flexion_deg`
+/// from hanging along the trunk towards the chest's front (90) and on to overhead (180),
+/// in the sagittal plane of the chest (the bind pose's arm is out to the side, so the swing
+/// turns it by 90 degrees about an axis in the chest's front-up plane).
+fn sagittal_shoulder(flexion_deg: f32) -> [f32; 3] {
+    let t = flexion_deg.to_radians();
+    [0.0, -90.0 * t.sin(), -90.0 * t.cos()]
 }
 
 fn next_phase(phase: Phase) -> Option<Phase> {
@@ -460,16 +429,12 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
-        Phase::AllFours => Some(if std::env::var_os("FROM4").is_some() { Phase::TuckToes } else { Phase::SitBack }), // DEBUG
-        Phase::SitBack => Some(Phase::KneelUp),
+        Phase::AllFours => Some(Phase::TuckToes),
         Phase::TuckToes => Some(Phase::Arch),
         Phase::Arch => Some(Phase::PushBack),
-        Phase::PushBack => Some(Phase::Crouch),
-        Phase::Crouch => Some(Phase::Rise),
+        Phase::PushBack => Some(Phase::Rise),
         Phase::Rise => Some(Phase::Stand),
         Phase::Stand => None,
-        Phase::KneelUp => Some(Phase::TallKneel),
-        Phase::TallKneel => None,
     }
 }
 
@@ -610,8 +575,6 @@ pub struct GetUpController {
     /// The ankle strategy on the feet (balance's, default parameters): it keeps the COM over
     /// the feet from the crouch on, and its entry conditions are when the get-up succeeds.
     balance: BalanceController,
-    /// The crouch's knee target (degrees), moved by the COM's place over the toes.
-    crouch_knee: Option<f32>,
     /// Whether `balance` has been activated for this get-up's time on the feet.
     on_feet: bool,
 }
@@ -635,7 +598,6 @@ impl GetUpController {
             failed: false,
             torques: Vec::new(),
             balance: BalanceController::default(),
-            crouch_knee: None,
             on_feet: false,
         })
     }
@@ -683,7 +645,6 @@ impl GetUpController {
         }
         self.phase = Some(phase);
         self.phase_start = s.time;
-        if std::env::var_os("GETUP_DEBUG").is_some() { eprintln!("DEBUG phase {:?} at {:.2}", phase, s.time); } // DEBUG
         let (forward, up) = Self::pelvis_axes(ctx)?;
         self.pitch_from = up.y.clamp(-1.0, 1.0).asin();
         // The body rolls towards its lower side. Its left is up x forward; a rotation by +a
@@ -816,6 +777,28 @@ impl GetUpController {
         Ok((s.com.dot(h) - front, s.com_velocity.dot(h)))
     }
 
+    /// The push back's shoulder flexion (degrees, see [`sagittal_shoulder`]): from all
+    /// fours' 104, 150 degrees more per metre that the COM, 0.3 s ahead, is further ahead of
+    /// the toes than 6 cm, within 95-140. Pushing at a fixed 130 or more the body went on
+    /// backwards over the toes and fell on its back (0.5-1 m/s when the hands came off).
+    fn push_back_shoulder(&self, ctx: &ControlContext) -> Result<f32, ControllerError> {
+        let (x, v) = self.com_ahead_of_toes(ctx)?;
+        Ok((PUSH_BACK_BASE_DEG + 150.0 * (x + PREDICT_S * v - 0.06)).clamp(95.0, 140.0))
+    }
+
+    /// Standing still enough to hand over: balance would bid (its default parameters),
+    /// with the COM and the capture point 3 cm inside the support polygon, the COM slower
+    /// than 0.15 m/s, the stance's ramp done. A handover at balance's own 1 cm margin failed
+    /// within 0.6 s (the capture point left the polygon) in three of seven.
+    fn standing(&self, ctx: &ControlContext) -> bool {
+        let s = ctx.state();
+        s.time - self.phase_start >= spec(Phase::Stand).ramp_s
+            && s.com_to_support_edge > 0.03
+            && s.capture_point_to_support_edge > 0.03
+            && s.com_velocity.length() < 0.15
+            && self.balance.bid(ctx, &Goal::Stand) > 0.0
+    }
+
     /// The measured condition that ends `phase`.
     fn phase_done(&self, ctx: &ControlContext, phase: Phase, elapsed: f32) -> bool {
         let s = ctx.state();
@@ -844,47 +827,16 @@ impl GetUpController {
                     && s.com_velocity.length() < 0.25;
                 ramp && trunk_free && s.com_height > 0.3 && settled
             }
-            Phase::SitBack | Phase::TuckToes => ramp,
+            Phase::TuckToes => ramp,
             // The knees off the ground: on hands and toes.
             Phase::Arch => ramp && self.only_touching(ctx, &["hand", "forearm"]),
-            // The COM nearly over the toes.
-            Phase::PushBack => match std::env::var("PBSTOP") { // DEBUG
-                Ok(v) => { let stop: f32 = v.parse().unwrap(); self.com_ahead_of_toes(ctx).is_ok_and(|(x, v)| x + 0.3 * v < stop) }
-                Err(_) => ramp && s.non_foot_contacts.is_empty() && s.com_velocity.length() < std::env::var("PBV").map_or(0.25, |x| x.parse().unwrap()),
-            },
-            Phase::Crouch => self.crouch_knee.is_some_and(|k| k <= spec(phase).pose.knee[1] + 1.0),
+            // The COM, 0.3 s ahead, 1 cm behind the toes' edge.
+            Phase::PushBack => self
+                .com_ahead_of_toes(ctx)
+                .is_ok_and(|(x, v)| x + PREDICT_S * v < PUSH_BACK_STOP_M),
             Phase::Rise => ramp,
             Phase::Stand => false,
-            // The hands off the ground: on the shins alone.
-            Phase::KneelUp => ramp && self.only_touching(ctx, &["shin", "foot"]),
-            Phase::TallKneel => false,
         }
-    }
-
-    fn debug(&self, ctx: &ControlContext, phase: Phase, now: f32) { // DEBUG
-        let c = ctx.character();
-        let s = ctx.state();
-        let (fw, upv) = Self::pelvis_axes(ctx).unwrap();
-        let h = Vec3::new(fw.x + upv.x, 0.0, fw.z + upv.z).normalize();
-        let ang = |n: &str| c.part(n).and_then(|k| c.joint_of_child(k)).map(|j| s.joints[j].angles * (180.0 / std::f32::consts::PI)).unwrap_or(Vec3::ZERO);
-        let along = |n: &str| c.part(n).map(|k| s.body_coms[k].dot(h)).unwrap_or(0.0);
-        let f = |v: Vec3| format!("{:4.0},{:4.0},{:4.0}", v.x, v.y, v.z);
-        let toe = c.part("foot_l").map(|k| { let p = s.body_poses[k]; c.foot_soles[0].iter().map(|v| p.transform_point(*v)).fold(f32::NEG_INFINITY, |m, v| m.max(v.dot(h))) }).unwrap_or(0.0);
-        let names: Vec<&str> = s.non_foot_contacts.iter().map(|&k| c.part_names[k].as_str()).collect();
-        let (_, up) = Self::pelvis_axes(ctx).unwrap();
-        let jp = |n: &str| { let k = c.part(n).unwrap(); let j = c.joint_of_child(k).unwrap(); let p = anchor(ctx, j).unwrap(); format!("{:.2}/{:.2}", p.dot(h), p.y) };
-        let sole = { let k = c.part("foot_l").unwrap(); let p = s.body_poses[k]; let pts: Vec<Vec3> = c.foot_soles[0].iter().map(|v| p.transform_point(*v)).collect(); let lo = pts.iter().fold(Vec3::splat(f32::INFINITY), |m, v| if v.y < m.y { *v } else { m }); let hi = pts.iter().fold(Vec3::splat(f32::NEG_INFINITY), |m, v| if v.y > m.y { *v } else { m }); format!("lo {:.2}/{:.2} hi {:.2}/{:.2}", lo.dot(h), lo.y, hi.dot(h), hi.y) };
-        eprintln!("D {:5.2} {:?} pitch {:3.0} | hip {} knee {} ank {} sh {} sp {} ch {} | ankJ {} kneeJ {} hipJ {} sole {} COM {:.2}/{:.2} hand {:.2} v {:.2} edge {:.2} feet {:?} {:?}",
-            now, phase, up.y.clamp(-1.0,1.0).asin().to_degrees(), f(ang("thigh_l")), f(ang("shin_l")), f(ang("foot_l")), f(ang("upper_arm_l")), f(ang("spine")), f(ang("chest")),
-            jp("foot_l"), jp("shin_l"), jp("thigh_l"), sole, s.com.dot(h), s.com.y, along("hand_l"), s.com_velocity.length(), s.com_to_support_edge, s.feet_on_ground, names);
-        let _ = toe;
-        let fl = c.part("foot_l").unwrap();
-        let fp = s.body_poses[fl];
-        let fj = c.joint_of_child(fl).unwrap();
-        let fr = fp.rotation * ctx.joint(fj).unwrap().local_frame_b.rotation;
-        let hts: Vec<String> = c.foot_soles[0].iter().map(|v| format!("{:.2}", fp.transform_point(*v).y)).collect();
-        let sup: Vec<String> = s.foot_supports.iter().map(|p| format!("{}v", p.vertices.len())).collect();
-        eprintln!("F footX {:.2},{:.2},{:.2} footZ {:.2},{:.2},{:.2} soleY [{}] sup {:?}", (fr * Vec3::X).dot(h), (fr*Vec3::X).y, (fr*Vec3::X).cross(h).y, (fr*Vec3::Z).x, (fr*Vec3::Z).y, (fr*Vec3::Z).z, hts.join(" "), sup);
     }
 
     /// Whether every part touching the ground other than the feet is named with one of
@@ -914,7 +866,7 @@ impl Controller for GetUpController {
     fn status(&self, ctx: &ControlContext) -> Status {
         if self.failed || ctx.state().time - self.start > self.params.max_time_s {
             Status::Failed
-        } else if self.phase == Some(Phase::Stand) && self.balance.bid(ctx, &Goal::Stand) > 0.0 {
+        } else if self.phase == Some(Phase::Stand) && self.standing(ctx) {
             Status::Succeeded
         } else {
             Status::Running
@@ -966,7 +918,6 @@ impl Controller for GetUpController {
         self.start = s.time;
         self.failed = false;
         self.on_feet = false;
-        self.crouch_knee = None;
         let first = match lying {
             Lying::Prone => Phase::Flatten,
             Lying::Supine => Phase::SitUp,
@@ -996,32 +947,14 @@ impl Controller for GetUpController {
         } else if now - self.phase_start > spec(phase).timeout_s {
             self.failed = true;
         }
-        if std::env::var_os("GETUP_DEBUG").is_some() { static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0); if N.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % 6 == 0 { self.debug(ctx, phase, now); } } // DEBUG
         let mut sp = spec(phase);
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
-        if phase == Phase::PushBack && std::env::var_os("PBF").is_some() {
-            // The arms push the body back while the COM (predicted) is ahead of `x*`.
-            let (x, v) = self.com_ahead_of_toes(ctx)?;
-            let g: Vec<f32> = std::env::var("PBF").unwrap().split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG theta0, x*, k, T, min, max
-            let theta = (g[0] + g[2] * (x + g[3] * v - g[1])).clamp(g[4], g[5]);
-            let t = theta.to_radians();
-            sp.pose.shoulder = [0.0, -90.0 * t.sin(), -90.0 * t.cos()];
-            if std::env::var_os("GETUP_DEBUG").is_some() { eprintln!("P x {x:.3} v {v:.2} theta {theta:.0}"); }
+        if phase == Phase::PushBack {
+            sp.pose.shoulder = sagittal_shoulder(self.push_back_shoulder(ctx)?);
         }
-        if phase == Phase::Crouch {
-            // The knees extend as the COM falls behind the toes (extending moves it forward,
-            // the heels lowering moves it back): the COM stays over the toes while the heels
-            // come down.
-            let (x, v) = self.com_ahead_of_toes(ctx)?;
-            let g: Vec<f32> = std::env::var("CRG").unwrap_or("-0.01,20,2000,300,135".into()).split(',').map(|x| x.parse().unwrap()).collect(); // DEBUG
-            let rate = (g[1] + g[2] * (g[0] - x) - g[3] * v).clamp(-60.0, 150.0);
-            if self.crouch_knee.is_none() { self.crouch_knee = Some(g[4]); }
-            let k = (self.crouch_knee.unwrap() - rate * dt).clamp(sp.pose.knee[1], 135.0);
-            self.crouch_knee = Some(k);
-            sp.pose.knee[1] = k;
-            if std::env::var_os("GETUP_DEBUG").is_some() { eprintln!("C x {x:.3} v {v:.2} rate {rate:.0} knee {k:.0}"); }
-        }
-        let feet_phase = matches!(phase, Phase::Stand) || (phase == Phase::Rise && std::env::var_os("RIBAL").is_some());
+        // In the fast rise the ankles are balance's; its ankle strategy keeps the COM over
+        // the feet as the heels come down.
+        let feet_phase = phase == Phase::Rise;
         if feet_phase && !self.on_feet {
             self.balance.activate(ctx)?;
             self.on_feet = true;
