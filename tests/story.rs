@@ -15,9 +15,11 @@
 //! 4. get-up takes the body from the ground once it lies still and gets it onto hands and
 //!    knees.
 //!
-//! Not in the story yet: standing up again. The get-up controller gets at most as far as a
-//! tall kneel (issue 8 is open on it), so the last act checked is that get-up takes the body
-//! and lifts the trunk off the ground; standing again is the part still to build.
+//! Not in the story yet: standing up again for good. The get-up controller stands up in 6
+//! of 10 seeded forward falls (issue 8 is open on the rest); in this story it comes up onto
+//! its feet (the head at 1.62 m, 23 s into the scene) and falls forward again before it
+//! hands over to balance, so the last act checked is that get-up takes the body and lifts
+//! the trunk off the ground.
 
 use marionette::controllers::{ControllerRegistry, SceneFile, Simulation};
 
@@ -244,10 +246,9 @@ fn the_story_scene_plays_out() {
 
     // Act 4: get-up takes the body from the protective fall once it lies still and lifts the
     // trunk onto hands and knees. How far it comes after that is chaotic: in the seeded
-    // falls of `crates/controllers/tests/get_up.rs` 7 of 10 forward falls go on to kneel
-    // tall (the head above 1.1 m); this one sits back onto its heels (the head at 1.04 m)
-    // and topples sideways, and get_up starts again once the body lies still. Standing
-    // again is not built.
+    // falls of `crates/controllers/tests/get_up.rs` 6 of 10 forward falls go on to stand
+    // and are handed to balance; this one rises onto its feet (the head at 1.62 m) but falls
+    // forward before the handover, and get_up starts again once the body lies still.
     let get_up = switch_to(&story, "get_up", fall_push).expect(&timeline);
     assert_eq!(get_up, fall + 1, "{timeline}");
     assert!(story.all_fours.is_some(), "{story:?}");

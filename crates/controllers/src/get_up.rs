@@ -1,26 +1,29 @@
 //! The get-up controller: from lying on the ground, face down (prone) or face up (supine),
-//! onto hands and knees and up to kneeling tall. This module owns [`GetUpController`], its
-//! [`GetUpParams`], and the key poses of its phases.
+//! onto hands and knees, through a squat on the toes up to standing, and over to balance.
+//! This module owns [`GetUpController`], its [`GetUpParams`], and the key poses of its
+//! phases.
 //!
-//! **How far it gets**: to a tall kneel (up on the knees, the trunk upright, the hands off
-//! the ground), measured in `tests/get_up.rs`: of ten seeded forward falls 10 reach all
-//! fours and 6 kneel tall, of ten backward falls 5 and 2 (other seeds: 9 and 5 forward, 3
-//! and 0 backward); kneeling comes 5.6-11.3 s after the body lay still, never within the
-//! issue's 4 s (all fours within 4 s: 10 of 10 forward). It does not yet stand up and hand
-//! over to
-//! balance: after the tall kneel it holds the pose and fails at `max_time_s`, and the
-//! supervisor gives the body to whichever controller bids then (the protective fall bids on
-//! a kneeling body, its feet off the ground; the ragdoll otherwise). Why the rise stops
-//! there, measured on this rig: with the arms pointing straight out of the chest the
-//! shoulders stalled at 45-55 degrees of flexion under load and the chest sagged onto the
-//! head, the upper arms touching the chest in every frame (the pair collides) — the likely
-//! cause, since 20 degrees of abduction towards the head, under the same load, lets them
-//! reach 75 (the all fours now does that); a squat is statically out of reach (hip 120,
-//! ankle dorsiflexion 20 degrees: computed by hand from the rig's masses, see the
-//! architecture notes); a bear stance on hands and feet folds into a pike with the
-//! head on the ground; and a world-frame pitch hold of the trunk on the knees is reacted
-//! across the hips, tipping the thighs forward and the COM over the knees. The next step is
-//! the half kneel from the tall kneel, which needs the COM carried over one shin.
+//! **How far it gets**, measured in `tests/get_up.rs` (ten seeded falls each way): seed 81's
+//! forward falls: 9 reach all fours, 7 get onto their feet and 6 stand (balance holding
+//! them for a second and more); seed 101's (never tuned on): 8, 6 and 5. Backward falls reach
+//! all fours late (the roll over is slow: 2.9-12.5 s after lying still) and none stood within
+//! the trials' 14 s (seeds 82 and 102: on feet 3 and 2, one handover to balance that failed).
+//! Standing comes 7.2-9.9 s after the body lay still, never within the issue's 4 s. The rise,
+//! in numbers from seed 81's third forward fall: tucking the toes and rounding the back lifts
+//! the knees (hands and toes, the COM 0.29 m ahead of the toes); the arms then push the
+//! body back until the COM is over the front edge of the feet (a squat on the toes,
+//! knees 135, hips about 112, the heels 12 cm up); from there everything extends in 0.5 s
+//! and the heels come down under a standing body (COM 0.9-1.0 m high). Why this way, on this
+//! rig (hip flexion 120, knee 135, ankle dorsiflexion 20 degrees): a flat-footed deep squat
+//! has its COM at the heels (computed from the rig's masses; the sit-back's kneel-sit is
+//! 0.45 m ahead of the toes), so the feet cannot be brought under the COM on the knees; on
+//! the toes there is no ankle torque to balance with, so the push back must end with the
+//! COM just at the toes' edge (pushed past it, or held there, the body fell on its back; the
+//! rise started with the COM 0.1 m ahead ran it 0.2-0.3 m forward onto the face), and the
+//! rise must be fast (slower extensions let the body pivot about the toes, either way).
+//! Where it fails: the trials that never reach all fours (two forward of seed 81: a
+//! sideways topple on all fours, as before), and one that stood and fell forward before
+//! the handover margin held.
 //!
 //! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
 //!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
@@ -34,9 +37,14 @@
 //!   start with a smoothstep over the phase's ramp): prone: `Flatten` (limbs laid out, the
 //!   trunk turned face down) -> `Knees` (knees drawn under the hips: the pelvis lifts) ->
 //!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms, settled
-//!   on both hands) -> `SitBack` (hips and knees fully flexed, the hands pushing: the COM
-//!   comes back to the knees) -> `KneelUp` (the trunk upright, sitting on the shins) ->
-//!   `TallKneel` (up on the knees, held). Supine:
+//!   on both hands) -> `TuckToes` (ankles to their dorsiflexion limit, the chest forward over
+//!   the hands) -> `Arch` (back rounded, hips and knees fully flexed: the knees lift onto
+//!   hands and toes) -> `PushBack` (the shoulders push the body back, their target fed by
+//!   the COM's place over the toes, until the COM 0.3 s ahead is 1 cm behind the toes' edge)
+//!   -> `Rise` (all joints towards standing in 0.5 s, balance's ankle strategy on the
+//!   ankles) -> `Stand` (held; succeeds once balance's entry conditions hold with the COM
+//!   and the capture point 3 cm inside the feet and the COM slower than 0.15 m/s, and the
+//!   supervisor's next round gives the body to balance). Supine:
 //!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
 //!   side's knee and hand go down in front and pull it over) -> `Knees` ... A body that
 //!   turns face up in a prone phase starts again from `SitUp`.
@@ -50,10 +58,12 @@
 //!   towards the phase's target along the heading, no roll) by a world-frame PD on the
 //!   whole body's inertia `m r^2`, applied to the pelvis across the hips and to the chest
 //!   across the shoulders, so the limbs braced on the ground carry it (across the hips
-//!   alone once the hands are off the ground; sitting back and kneeling tall it corrects
-//!   only the roll, side to side). Internal torques only: no force from outside the
-//!   character.
-//! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`.
+//!   alone once the hands are off the ground; from the arch on it corrects only the roll,
+//!   side to side); in the rise the ankle torques of balance's ankle strategy (a
+//!   [`BalanceController`] with default parameters, run inside this controller). Internal
+//!   torques only: no force from outside the character.
+//! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`, or when
+//!   anything but the feet touches the ground while it stands.
 
 use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{OrientationDrive, Spring};
@@ -337,7 +347,6 @@ fn spec(phase: Phase) -> PhaseSpec {
                 knee: [0.0, 135.0, 0.0],
                 ankle: [0.0, -20.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
-                ..Default::default()
             },
             level: true,
             ramp_s: 1.0,
@@ -356,7 +365,6 @@ fn spec(phase: Phase) -> PhaseSpec {
                 knee: [0.0, 135.0, 0.0],
                 ankle: [0.0, -20.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
-                ..Default::default()
             },
             level: true,
             ramp_s: 1.5,
@@ -543,7 +551,7 @@ fn smoothstep(x: f32) -> f32 {
     x * x * (3.0 - 2.0 * x)
 }
 
-/// Gets a lying body onto hands and knees; see the module documentation.
+/// Gets a lying body up onto its feet and over to balance; see the module documentation.
 ///
 /// ```
 /// use marionette_controllers::{Controller, GetUpController, GetUpParams};
@@ -572,8 +580,8 @@ pub struct GetUpController {
     failed: bool,
     /// Explicit torques of this step per joint, summed before they are capped.
     torques: Vec<Vec3>,
-    /// The ankle strategy on the feet (balance's, default parameters): it keeps the COM over
-    /// the feet from the crouch on, and its entry conditions are when the get-up succeeds.
+    /// Balance's ankle strategy (default parameters), run in the rise; its entry conditions
+    /// (with a margin) are when the get-up succeeds.
     balance: BalanceController,
     /// Whether `balance` has been activated for this get-up's time on the feet.
     on_feet: bool,
@@ -945,6 +953,9 @@ impl Controller for GetUpController {
                 self.enter(ctx, phase)?;
             }
         } else if now - self.phase_start > spec(phase).timeout_s {
+            self.failed = true;
+        } else if phase == Phase::Stand && !ctx.state().non_foot_contacts.is_empty() {
+            // Fallen out of the stance: give the body up rather than hold the pose lying.
             self.failed = true;
         }
         let mut sp = spec(phase);

@@ -28,8 +28,9 @@ struct Trial {
     /// The trunk lifted off the ground with hands and knees (or feet) under it.
     all_fours: Option<f32>,
     /// Kneeling upright: the pelvis within 25 degrees of upright, the hands and the trunk
-    /// off the ground (only shins, knees and feet touching), the chest above 0.6 m, held for
-    /// half a second (the time is the start of that half second).
+    /// off the ground (only shins, knees and feet touching, a shin or thigh among them: a
+    /// body standing on its feet alone is not kneeling), the chest above 0.6 m, held for half
+    /// a second (the time is the start of that half second).
     kneeling: Option<f32>,
     /// Kneeling tall: kneeling as above with the head above 1.1 m (sitting on the heels it
     /// is at 0.95-1.05 m, up on the knees at 1.13-1.17 m), held for half a second.
@@ -118,12 +119,16 @@ fn trial(direction_deg: f32, impulse_ns: f32, seconds: f32) -> Trial {
         {
             out.all_fours = Some(since);
         }
+        let on_knees = |n: &str| n.starts_with("shin") || n.starts_with("thigh");
         let kneels = trunk_free
             && s.trunk_tilt < 25f32.to_radians()
             && s.body_coms[trunk[2]].y > 0.6
+            && s.non_foot_contacts
+                .iter()
+                .any(|&k| on_knees(&c.part_names[k]))
             && s.non_foot_contacts.iter().all(|&k| {
                 let n = &c.part_names[k];
-                n.starts_with("shin") || n.starts_with("thigh") || n.starts_with("foot")
+                on_knees(n) || n.starts_with("foot")
             });
         if kneels {
             let from = *kneeling_since.get_or_insert(since);
@@ -221,7 +226,7 @@ fn report(prone: &[Trial], supine: &[Trial]) {
     show("backward falls", supine);
     for (label, trials) in [("forward", prone), ("backward", supine)] {
         eprintln!(
-            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), kneeling {} (within 4 s {}), tall kneel {} (within 4 s {}), on feet within 4 s {}, standing within 4 s {}",
+            "{label}: lay still {} of 10, face down {}, all fours {} (within 4 s {}), kneeling {} (within 4 s {}), tall kneel {} (within 4 s {}), on feet {} (within 4 s {}), standing {} (within 4 s {})",
             trials.iter().filter(|t| t.lying_at.is_some()).count(),
             count(trials, |t| t.face_down, f32::INFINITY),
             count(trials, |t| t.all_fours, f32::INFINITY),
@@ -230,7 +235,9 @@ fn report(prone: &[Trial], supine: &[Trial]) {
             count(trials, |t| t.kneeling, 4.0),
             count(trials, |t| t.tall_kneel, f32::INFINITY),
             count(trials, |t| t.tall_kneel, 4.0),
+            count(trials, |t| t.on_feet, f32::INFINITY),
             count(trials, |t| t.on_feet, 4.0),
+            count(trials, |t| t.standing, f32::INFINITY),
             count(trials, |t| t.standing, 4.0),
         );
     }
@@ -250,48 +257,40 @@ fn report(prone: &[Trial], supine: &[Trial]) {
 }
 
 /// Ten forward and ten backward seeded falls (seeds 81 and 82, the ones the phases were
-/// tuned on). The goal (standing, balance taking over, in 9 of 10 within 4 s) is not
-/// reached: the controller gets as far as kneeling tall and holds it until `max_time_s`.
-/// Measured at this commit: forward falls 9 of 10 reach all fours (all 9 within 4 s), 7 kneel
-/// upright and 7 kneel tall; backward falls 7 turn face down, 5 reach all fours (1 within
-/// 4 s), 2 kneel upright and 2 tall; none kneels within 4 s of lying still. The balance
-/// controller's COP split fix (the ninth session) moved them from forward 7, 3 and 2,
-/// backward 7 face down, 4 all fours, 1 kneeling, none tall. Two changes of the eighth
-/// session moved the counts before: the narrowphase fixes (hull manifolds that missed their deepest vertex,
-/// GJK early-outs that dropped touching pairs against the ground box) and the protective
-/// fall's arm gains bounded by the upper arm's inertia (its arms flailed at 20-45 rad/s in the
-/// air and two falls tripped the step checks' 100 rad/s bound). Before both: forward 10, 6
-/// and 6; backward 6 face down, 5 all fours, 2 tall kneels. The counts move by a trial or
-/// two with any change anywhere in the simulation (the falls are chaotic), so the
-/// assertions are a trial below the measured counts where there is a trial to spare.
+/// tuned on). The goal (standing, balance taking over, in 9 of 10 within 4 s) is
+/// reached in part: of the forward falls 9 reach all fours (all within 4 s), 7 get onto
+/// their feet and 6 stand (balance holding them), 7.2-9.9 s after lying still, none within
+/// 4 s; of the backward falls 7 turn face down, 5 reach all fours (2 within 4 s), 3 get onto
+/// their feet late in the 14 s and none stands (one handover to balance failed). Kneeling
+/// (a shin or thigh touching) and the tall kneel are no longer stages of the sequence (0
+/// here; before the squat rise: forward 7 and 7, backward 2 and 2). The counts move by a
+/// trial or two with any change anywhere in the simulation (the falls are chaotic), so the
+/// assertions are a trial or two below the measured counts.
 #[test]
 fn get_up_after_seeded_falls() {
     let prone = falls(81, 0.0);
     let supine = falls(82, 180.0);
     report(&prone, &supine);
     assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 6);
-    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 2);
-    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 1);
+    assert!(count(&prone, |t| t.on_feet, f32::INFINITY) >= 5);
+    assert!(count(&prone, |t| t.standing, f32::INFINITY) >= 4);
     assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 6);
     assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 3);
 }
 
 /// The same on seeds 101 and 102, never tuned on: what the sequence does on falls it was not
-/// fitted to. Measured at this commit: forward 8 of 10 reach all fours (7 within 4 s),
-/// 5 kneel upright and 3 kneel tall, and one is on its feet within 4 s (not standing);
-/// backward 9 turn face down, 8 reach all fours (2 within 4 s), 2 kneel upright, none tall
-/// (before the ninth session's COP split fix: forward 9, 6 and 4; backward 8 face down, 5 all
-/// fours, 1 kneels tall; before the eighth session's narrowphase and protective-fall changes:
-/// forward 9, 6 and 5; backward 6 face down, 3 all fours). Asserted: a trial below, or
-/// lower.
+/// fitted to. Measured at this commit: forward 8 of 10 reach all fours (7 within 4 s), 6 get
+/// onto their feet and 5 stand, 7.3-8.3 s after lying still; backward 9 turn face down, 8
+/// reach all fours (2 within 4 s), 2 get onto their feet late in the 14 s, none stands.
+/// Asserted: a trial or two below.
 #[test]
 fn get_up_after_untuned_seeded_falls() {
     let prone = falls(101, 0.0);
     let supine = falls(102, 180.0);
     report(&prone, &supine);
     assert!(count(&prone, |t| t.all_fours, f32::INFINITY) >= 7);
-    assert!(count(&prone, |t| t.kneeling, f32::INFINITY) >= 4);
-    assert!(count(&prone, |t| t.tall_kneel, f32::INFINITY) >= 2);
+    assert!(count(&prone, |t| t.on_feet, f32::INFINITY) >= 4);
+    assert!(count(&prone, |t| t.standing, f32::INFINITY) >= 3);
     assert!(count(&supine, |t| t.face_down, f32::INFINITY) >= 7);
     assert!(count(&supine, |t| t.all_fours, f32::INFINITY) >= 4);
 }
