@@ -5,9 +5,9 @@
 //!
 //! **How far it gets**, measured in `tests/get_up.rs` (ten seeded falls each way): seed 81's
 //! forward falls: 9 reach all fours, 7 get onto their feet and 6 stand (balance holding
-//! them for a second and more); seed 101's (never tuned on): 8, 6 and 5. Backward falls reach
-//! all fours late (the roll over is slow: 2.9-12.5 s after lying still) and none stood within
-//! the trials' 14 s (seeds 82 and 102: on feet 3 and 2, one handover to balance that failed).
+//! them for a second and more); seed 101's (never tuned on): 8, 6 and 5. Backward falls mostly
+//! reach all fours late (the roll over is slow: 2.9-12.5 s after lying still): seed 82's get
+//! onto their feet in 3 and stand in 1 (one that landed face down), seed 102's in 2 and 0.
 //! Standing comes 7.2-9.9 s after the body lay still, never within the 4 s. The rise,
 //! in numbers from seed 81's third forward fall: tucking the toes and rounding the back lifts
 //! the knees (hands and toes, the COM 0.29 m ahead of the toes); the arms then push the
@@ -42,7 +42,8 @@
 //!   hands and toes) -> `PushBack` (the shoulders push the body back, their target fed by
 //!   the COM's place over the toes, until the COM 0.3 s ahead is 1 cm behind the toes' edge)
 //!   -> `Rise` (all joints towards standing in 0.5 s, balance's ankle strategy on the
-//!   ankles) -> `Stand` (held; succeeds once balance's entry conditions hold with the COM
+//!   ankles) -> `Stand` (held, the ankle drives' targets pressing the toes down as the COM
+//!   goes forward of the feet's centre; succeeds once balance's entry conditions hold with the COM
 //!   and the capture point 3 cm inside the feet and the COM slower than 0.15 m/s, and the
 //!   supervisor's next round gives the body to balance). Supine:
 //!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
@@ -390,9 +391,10 @@ fn spec(phase: Phase) -> PhaseSpec {
             ..Default::default()
         },
         // Held until balance's entry conditions hold with a margin. The ankles at neutral
-        // by their drives (balance's ankle strategy here left the heels up and the COM at
-        // the toes' edge: the handovers that followed failed), hips flexed 10 (0 or 15:
-        // fewer standing; measured on seeds 81/82).
+        // by their drives, moved by the COM's offset (`stance_ankle`; balance's ankle
+        // strategy here left the heels up and the COM at the toes' edge: the handovers that
+        // followed failed), hips flexed 10 (0 or 15: fewer standing; measured on seeds
+        // 81/82).
         Phase::Stand => PhaseSpec {
             pose: KeyPose {
                 shoulder: sagittal_shoulder(60.0),
@@ -794,6 +796,23 @@ impl GetUpController {
         Ok((PUSH_BACK_BASE_DEG + 150.0 * (x + PREDICT_S * v - 0.06)).clamp(95.0, 140.0))
     }
 
+    /// The stance's ankle strategy by the ankle drives (degrees of plantarflexion added to
+    /// the neutral target): 100 per metre that the COM is ahead of the support polygon's
+    /// centre along the heading and 20 per m/s it moves that way, within 15: the toes press
+    /// down as the COM goes forward. Measured on seeds 81/82: 6 and 1 stand (without it 6
+    /// and 0; with the sign turned, 1 and 0).
+    fn stance_ankle(&self, ctx: &ControlContext) -> Result<f32, ControllerError> {
+        let s = ctx.state();
+        let Some(centre) = s.support.centre() else {
+            return Ok(0.0);
+        };
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        let h = Vec2::new(forward.x + up.x, forward.z + up.z).normalize_or(Vec2::Y);
+        let e = (Vec2::new(s.com.x, s.com.z) - centre).dot(h);
+        let v = Vec2::new(s.com_velocity.x, s.com_velocity.z).dot(h);
+        Ok((100.0 * e + 20.0 * v).clamp(-15.0, 15.0))
+    }
+
     /// Standing still enough to hand over: balance would bid (its default parameters),
     /// with the COM and the capture point 3 cm inside the support polygon, the COM slower
     /// than 0.15 m/s, the stance's ramp done. A handover at balance's own 1 cm margin failed
@@ -962,6 +981,9 @@ impl Controller for GetUpController {
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
         if phase == Phase::PushBack {
             sp.pose.shoulder = sagittal_shoulder(self.push_back_shoulder(ctx)?);
+        }
+        if phase == Phase::Stand {
+            sp.pose.ankle[1] += self.stance_ankle(ctx)?;
         }
         // In the fast rise the ankles are balance's; its ankle strategy keeps the COM over
         // the feet as the heels come down.

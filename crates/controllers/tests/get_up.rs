@@ -261,7 +261,7 @@ fn report(prone: &[Trial], supine: &[Trial]) {
 /// reached in part: of the forward falls 9 reach all fours (all within 4 s), 7 get onto
 /// their feet and 6 stand (balance holding them), 7.2-9.9 s after lying still, none within
 /// 4 s; of the backward falls 7 turn face down, 5 reach all fours (2 within 4 s), 3 get onto
-/// their feet late in the 14 s and none stands (one handover to balance failed). Kneeling
+/// their feet and 1 stands (one that landed face down, 7.4 s after lying still). Kneeling
 /// (a shin or thigh touching) and the tall kneel are no longer stages of the sequence (0
 /// here; before the squat rise: forward 7 and 7, backward 2 and 2). The counts move by a
 /// trial or two with any change anywhere in the simulation (the falls are chaotic), so the
@@ -280,7 +280,7 @@ fn get_up_after_seeded_falls() {
 
 /// The same on seeds 101 and 102, never tuned on: what the sequence does on falls it was not
 /// fitted to. Measured at this commit: forward 8 of 10 reach all fours (7 within 4 s), 6 get
-/// onto their feet and 5 stand, 7.3-8.3 s after lying still; backward 9 turn face down, 8
+/// onto their feet and 5 stand, 7.3-8.1 s after lying still; backward 9 turn face down, 8
 /// reach all fours (2 within 4 s), 2 get onto their feet late in the 14 s, none stands.
 /// Asserted: a trial or two below.
 #[test]
