@@ -23,7 +23,9 @@
 //! rise must be fast (slower extensions let the body pivot about the toes, either way).
 //! Where it fails: the trials that never reach all fours (two forward of seed 81: a
 //! sideways topple on all fours, as before), and one that stood and fell forward before
-//! the handover margin held.
+//! the handover margin held. It is fragile: on seeds 91 and 111 (never tuned on) 2 and 1 of
+//! ten forward falls stand, and small changes to the push back's stop (the 0.3 s
+//! prediction) stood none (see the architecture notes).
 //!
 //! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
 //!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
