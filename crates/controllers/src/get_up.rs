@@ -1,26 +1,31 @@
 //! The get-up controller: from lying on the ground, face down (prone) or face up (supine),
-//! onto hands and knees and up to kneeling tall. This module owns [`GetUpController`], its
-//! [`GetUpParams`], and the key poses of its phases.
+//! onto hands and knees, through a squat on the toes up to standing, and over to balance.
+//! This module owns [`GetUpController`], its [`GetUpParams`], and the key poses of its
+//! phases.
 //!
-//! **How far it gets**: to a tall kneel (up on the knees, the trunk upright, the hands off
-//! the ground), measured in `tests/get_up.rs`: of ten seeded forward falls 10 reach all
-//! fours and 6 kneel tall, of ten backward falls 5 and 2 (other seeds: 9 and 5 forward, 3
-//! and 0 backward); kneeling comes 5.6-11.3 s after the body lay still, never within the
-//! issue's 4 s (all fours within 4 s: 10 of 10 forward). It does not yet stand up and hand
-//! over to
-//! balance: after the tall kneel it holds the pose and fails at `max_time_s`, and the
-//! supervisor gives the body to whichever controller bids then (the protective fall bids on
-//! a kneeling body, its feet off the ground; the ragdoll otherwise). Why the rise stops
-//! there, measured on this rig: with the arms pointing straight out of the chest the
-//! shoulders stalled at 45-55 degrees of flexion under load and the chest sagged onto the
-//! head, the upper arms touching the chest in every frame (the pair collides) — the likely
-//! cause, since 20 degrees of abduction towards the head, under the same load, lets them
-//! reach 75 (the all fours now does that); a squat is statically out of reach (hip 120,
-//! ankle dorsiflexion 20 degrees: computed by hand from the rig's masses, see the
-//! architecture notes); a bear stance on hands and feet folds into a pike with the
-//! head on the ground; and a world-frame pitch hold of the trunk on the knees is reacted
-//! across the hips, tipping the thighs forward and the COM over the knees. The next step is
-//! the half kneel from the tall kneel, which needs the COM carried over one shin.
+//! **How far it gets**, measured in `tests/get_up.rs` (ten seeded falls each way): seed 81's
+//! forward falls: 9 reach all fours, 7 get onto their feet and 6 stand (balance holding
+//! them for a second and more); seed 101's (never tuned on): 8, 6 and 5. Backward falls mostly
+//! reach all fours late (the roll over is slow: 2.9-12.5 s after lying still): seed 82's get
+//! onto their feet in 3 and stand in 1 (one that landed face down), seed 102's in 2 and 0.
+//! Standing comes 7.2-9.9 s after the body lay still, never within the issue's 4 s. The rise,
+//! in numbers from seed 81's third forward fall: tucking the toes and rounding the back lifts
+//! the knees (hands and toes, the COM 0.29 m ahead of the toes); the arms then push the
+//! body back until the COM is over the front edge of the feet (a squat on the toes,
+//! knees 135, hips about 112, the heels 12 cm up); from there everything extends in 0.5 s
+//! and the heels come down under a standing body (COM 0.9-1.0 m high). Why this way, on this
+//! rig (hip flexion 120, knee 135, ankle dorsiflexion 20 degrees): a flat-footed deep squat
+//! has its COM at the heels (computed from the rig's masses; the sit-back's kneel-sit is
+//! 0.45 m ahead of the toes), so the feet cannot be brought under the COM on the knees; on
+//! the toes there is no ankle torque to balance with, so the push back must end with the
+//! COM just at the toes' edge (pushed past it, or held there, the body fell on its back; the
+//! rise started with the COM 0.1 m ahead ran it 0.2-0.3 m forward onto the face), and the
+//! rise must be fast (slower extensions let the body pivot about the toes, either way).
+//! Where it fails: the trials that never reach all fours (two forward of seed 81: a
+//! sideways topple on all fours, as before), and one that stood and fell forward before
+//! the handover margin held. It is fragile: on seeds 91 and 111 (never tuned on) 2 and 1 of
+//! ten forward falls stand, and small changes to the push back's stop (the 0.3 s
+//! prediction) stood none (see the architecture notes).
 //!
 //! - **Bid**: goal `Stand`, the body lying still — a part other than a foot on the ground,
 //!   the COM below `max_com_height` and slower than `rest_speed`: 0.5 (above the ragdoll's
@@ -34,9 +39,15 @@
 //!   start with a smoothstep over the phase's ramp): prone: `Flatten` (limbs laid out, the
 //!   trunk turned face down) -> `Knees` (knees drawn under the hips: the pelvis lifts) ->
 //!   `Hands` (the trunk raised level onto the forearms) -> `AllFours` (straight arms, settled
-//!   on both hands) -> `SitBack` (hips and knees fully flexed, the hands pushing: the COM
-//!   comes back to the knees) -> `KneelUp` (the trunk upright, sitting on the shins) ->
-//!   `TallKneel` (up on the knees, held). Supine:
+//!   on both hands) -> `TuckToes` (ankles to their dorsiflexion limit, the chest forward over
+//!   the hands) -> `Arch` (back rounded, hips and knees fully flexed: the knees lift onto
+//!   hands and toes) -> `PushBack` (the shoulders push the body back, their target fed by
+//!   the COM's place over the toes, until the COM 0.3 s ahead is 1 cm behind the toes' edge)
+//!   -> `Rise` (all joints towards standing in 0.5 s, balance's ankle strategy on the
+//!   ankles) -> `Stand` (held, the ankle drives' targets pressing the toes down as the COM
+//!   goes forward of the feet's centre; succeeds once balance's entry conditions hold with the COM
+//!   and the capture point 3 cm inside the feet and the COM slower than 0.15 m/s, and the
+//!   supervisor's next round gives the body to balance). Supine:
 //!   `SitUp` (the body curls up, which tips it onto its side) -> `RollOver` (the higher
 //!   side's knee and hand go down in front and pull it over) -> `Knees` ... A body that
 //!   turns face up in a prone phase starts again from `SitUp`.
@@ -50,16 +61,18 @@
 //!   towards the phase's target along the heading, no roll) by a world-frame PD on the
 //!   whole body's inertia `m r^2`, applied to the pelvis across the hips and to the chest
 //!   across the shoulders, so the limbs braced on the ground carry it (across the hips
-//!   alone once the hands are off the ground; sitting back and kneeling tall it corrects
-//!   only the roll, side to side). Internal torques only: no force from outside the
-//!   character.
-//! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`.
+//!   alone once the hands are off the ground; from the arch on it corrects only the roll,
+//!   side to side); in the rise the ankle torques of balance's ankle strategy (a
+//!   [`BalanceController`] with default parameters, run inside this controller). Internal
+//!   torques only: no force from outside the character.
+//! - **Fails** when a phase outlasts its timeout or the get-up `max_time_s`, or when
+//!   anything but the feet touches the ground while it stands.
 
 use glam::{Quat, Vec2, Vec3};
 use marionette_physics::{OrientationDrive, Spring};
 use serde::{Deserialize, Serialize};
 
-use crate::balance::human_torque_cap;
+use crate::balance::{BalanceController, human_torque_cap};
 use crate::controller::{ControlContext, Controller, Goal, Status};
 use crate::error::{ControllerError, check_params};
 
@@ -151,17 +164,22 @@ pub enum Phase {
     Hands,
     /// Straight arms: hands and knees under the body, the trunk off the ground.
     AllFours,
-    /// Sitting back: hips and knees fully flexed, the hips go back towards the heels while
-    /// the hands still push against the ground: the COM comes back from the hands to just
-    /// behind the knees.
-    SitBack,
-    /// Kneel-sit with the trunk upright over the thighs, the hands off the ground: the body
-    /// rests on its shins, the COM over them.
-    KneelUp,
-    /// Tall kneel: the hips rise (knees at 125 degrees, the thighs 35 degrees back from
-    /// upright), the trunk upright, the COM about 0.1 m behind the knees. The last phase:
-    /// it is held.
-    TallKneel,
+    /// The toes tucked under (ankles dorsiflexed to their limit), still on hands and knees:
+    /// each foot stands on its front edge behind the knee.
+    TuckToes,
+    /// The back rounded (spine and chest flexed), hips and knees fully flexed: the knees
+    /// come off the ground, the body rests on hands and toes.
+    Arch,
+    /// The arms push the body back (the shoulders flex towards the head) until the COM,
+    /// predicted 0.3 s ahead, is over the front edge of the feet: a squat on the toes, the
+    /// hands on the ground or just off it.
+    PushBack,
+    /// Fast (0.5 s) up to standing from the squat, the arms swinging down; the ankles are
+    /// balance's (its ankle strategy keeps the COM over the feet).
+    Rise,
+    /// Standing, ankles held at neutral, hips a little flexed; it succeeds once balance's
+    /// entry conditions hold with a 3 cm margin and the COM is slower than 0.15 m/s.
+    Stand,
 }
 
 /// Joint angles of a key pose (degrees; twist, swing Y, swing Z in the limits file's
@@ -299,66 +317,122 @@ fn spec(phase: Phase) -> PhaseSpec {
             timeout_s: 2.0,
             ..Default::default()
         },
-        // Hips and knees fully flexed (the hips go back over the heels), the arms pushing
-        // forward against the ground (shoulders towards 100): the COM comes back from the
-        // hands to just behind the knees. No pitch hold: the trunk's hold, reacted across
-        // the hips, opposed the hip flexion and the hips stayed at 90. Only the roll is
-        // held (knees drawn together, the body tipped over sideways). Knees apart 25.
-        Phase::SitBack => PhaseSpec {
+        // From all fours the ankles go to their dorsiflexion limit: the feet stand on their
+        // front edges behind the knees. The shoulders lean the chest forward over the hands
+        // (60 degrees instead of all fours' 80), unloading the knees.
+        Phase::TuckToes => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, -100.0, 0.0],
+                shoulder: [0.0, -60.0, 20.0],
                 elbow: [0.0, -5.0, 0.0],
-                hip: [0.0, -120.0, 25.0],
-                knee: [0.0, 135.0, 0.0],
-                ankle: [0.0, 40.0, 0.0],
+                hip: [0.0, -90.0, 15.0],
+                knee: [0.0, 90.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
                 neck: [0.0, 20.0, 0.0],
                 ..Default::default()
             },
-            level: true,
-            hips_only: true,
-            ramp_s: 1.6,
-            timeout_s: 3.0,
+            pitch_deg: Some(0.0),
+            ramp_s: 0.6,
+            timeout_s: 2.0,
             ..Default::default()
         },
-        // The trunk upright over the thighs (hips 45: the knees at their 135-degree limit
-        // hold the thighs 45 degrees above the shins), the arms down in front.
-        Phase::KneelUp => PhaseSpec {
+        // Spine and chest flexed 40 each, hips 120 (abducted 30: the thighs beside the
+        // belly), knees 135: with hands and toes on the ground the rounded back draws them
+        // together and the knees lift (seed 81's third forward fall: knees 0.24 m up,
+        // the COM 0.29 m ahead of the toes, hands 0.67 m ahead, standing still). Only the
+        // roll is held.
+        Phase::Arch => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, -60.0, -40.0],
-                elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, -45.0, 25.0],
+                spine: [0.0, -40.0, 0.0],
+                chest: [0.0, -40.0, 0.0],
+                shoulder: [0.0, -60.0, 20.0],
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -120.0, 30.0],
                 knee: [0.0, 135.0, 0.0],
-                ankle: [0.0, 40.0, 0.0],
-                ..Default::default()
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
             },
-            pitch_deg: Some(85.0),
-            hips_only: true,
-            ramp_s: 1.2,
+            level: true,
+            ramp_s: 1.0,
             timeout_s: 3.0,
             ..Default::default()
         },
-        // Knees at 125 (the thighs 35 degrees back from upright: the hips stay about 0.15 m
-        // behind the knees, the COM about as far) and hips at 30, so the trunk is upright.
-        // Joints and the roll hold only: a world-frame pitch hold, reacted across the hips,
-        // tipped the thighs forward and the COM over the knees (the body fell onto its
-        // hands), and so did a lean that fed the COM's distance from the knees back into the
-        // pitch. The last phase: held until `max_time_s`.
-        Phase::TallKneel => PhaseSpec {
+        // The legs and back as in the arch; the shoulders' target is set every step from
+        // the COM's place over the toes (`push_back_shoulder`), this pose's is a default.
+        Phase::PushBack => PhaseSpec {
             pose: KeyPose {
-                shoulder: [0.0, -60.0, -40.0],
-                elbow: [0.0, -10.0, 0.0],
-                hip: [0.0, -30.0, 15.0],
-                knee: [0.0, 125.0, 0.0],
-                ankle: [0.0, 40.0, 0.0],
+                spine: [0.0, -40.0, 0.0],
+                chest: [0.0, -40.0, 0.0],
+                shoulder: sagittal_shoulder(PUSH_BACK_BASE_DEG),
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -120.0, 30.0],
+                knee: [0.0, 135.0, 0.0],
+                ankle: [0.0, -20.0, 0.0],
+                neck: [0.0, 20.0, 0.0],
+            },
+            level: true,
+            ramp_s: 1.5,
+            timeout_s: 6.0,
+            ..Default::default()
+        },
+        // Everything extends at once, fast, from the squat on the toes: started with the COM
+        // over the toes' edge the push goes straight up (started 0.1 m ahead of it, the
+        // COM ran forward 0.2-0.3 m and the body fell on its face; pushed back past the
+        // toes and held there, it fell on its back). Arms 30 degrees forward of hanging.
+        Phase::Rise => PhaseSpec {
+            pose: KeyPose {
+                shoulder: sagittal_shoulder(30.0),
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, 0.0, 10.0],
+                knee: [0.0, 5.0, 0.0],
                 ..Default::default()
             },
             level: true,
             hips_only: true,
-            ramp_s: 1.2,
+            ramp_s: 0.5,
+            timeout_s: 3.0,
+            ..Default::default()
+        },
+        // Held until balance's entry conditions hold with a margin. The ankles at neutral
+        // by their drives, moved by the COM's offset (`stance_ankle`; balance's ankle
+        // strategy here left the heels up and the COM at the toes' edge: the handovers that
+        // followed failed), hips flexed 10 (0 or 15: fewer standing; measured on seeds
+        // 81/82).
+        Phase::Stand => PhaseSpec {
+            pose: KeyPose {
+                shoulder: sagittal_shoulder(60.0),
+                elbow: [0.0, -5.0, 0.0],
+                hip: [0.0, -10.0, 5.0],
+                knee: [0.0, 5.0, 0.0],
+                ..Default::default()
+            },
+            level: true,
+            hips_only: true,
+            ramp_s: 0.6,
             timeout_s: f32::INFINITY,
             ..Default::default()
         },
     }
+}
+
+/// Shoulder flexion of the push back at the start (degrees; see [`sagittal_shoulder`]):
+/// all fours' arms.
+const PUSH_BACK_BASE_DEG: f32 = 104.0;
+
+/// How far ahead the push back predicts the COM (s).
+const PREDICT_S: f32 = 0.3;
+
+/// The push back ends when the predicted COM is this far ahead of the toes' edge (m;
+/// negative: behind it). 0: the rise that followed ran the COM to the front edge of the
+/// feet; -0.02 and -0.03: fewer stood.
+const PUSH_BACK_STOP_M: f32 = -0.01;
+
+/// The shoulder angles (twist, swing Y, swing Z) that point the upper arm `flexion_deg`
+/// from hanging along the trunk towards the chest's front (90) and on to overhead (180),
+/// in the sagittal plane of the chest (the bind pose's arm is out to the side, so the swing
+/// turns it by 90 degrees about an axis in the chest's front-up plane).
+fn sagittal_shoulder(flexion_deg: f32) -> [f32; 3] {
+    let t = flexion_deg.to_radians();
+    [0.0, -90.0 * t.sin(), -90.0 * t.cos()]
 }
 
 fn next_phase(phase: Phase) -> Option<Phase> {
@@ -367,10 +441,12 @@ fn next_phase(phase: Phase) -> Option<Phase> {
         Phase::RollOver | Phase::Flatten => Some(Phase::Knees),
         Phase::Knees => Some(Phase::Hands),
         Phase::Hands => Some(Phase::AllFours),
-        Phase::AllFours => Some(Phase::SitBack),
-        Phase::SitBack => Some(Phase::KneelUp),
-        Phase::KneelUp => Some(Phase::TallKneel),
-        Phase::TallKneel => None,
+        Phase::AllFours => Some(Phase::TuckToes),
+        Phase::TuckToes => Some(Phase::Arch),
+        Phase::Arch => Some(Phase::PushBack),
+        Phase::PushBack => Some(Phase::Rise),
+        Phase::Rise => Some(Phase::Stand),
+        Phase::Stand => None,
     }
 }
 
@@ -479,7 +555,7 @@ fn smoothstep(x: f32) -> f32 {
     x * x * (3.0 - 2.0 * x)
 }
 
-/// Gets a lying body onto hands and knees; see the module documentation.
+/// Gets a lying body up onto its feet and over to balance; see the module documentation.
 ///
 /// ```
 /// use marionette_controllers::{Controller, GetUpController, GetUpParams};
@@ -508,6 +584,11 @@ pub struct GetUpController {
     failed: bool,
     /// Explicit torques of this step per joint, summed before they are capped.
     torques: Vec<Vec3>,
+    /// Balance's ankle strategy (default parameters), run in the rise; its entry conditions
+    /// (with a margin) are when the get-up succeeds.
+    balance: BalanceController,
+    /// Whether `balance` has been activated for this get-up's time on the feet.
+    on_feet: bool,
 }
 
 impl GetUpController {
@@ -528,6 +609,8 @@ impl GetUpController {
             right_up: false,
             failed: false,
             torques: Vec::new(),
+            balance: BalanceController::default(),
+            on_feet: false,
         })
     }
 
@@ -687,6 +770,64 @@ impl GetUpController {
         Ok(())
     }
 
+    /// How far the COM is ahead of the feet's front edge along the body's heading now (m),
+    /// and its speed that way (m/s). The heading: the pelvis's up and forward axes, level.
+    fn com_ahead_of_toes(&self, ctx: &ControlContext) -> Result<(f32, f32), ControllerError> {
+        let c = ctx.character();
+        let s = ctx.state();
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        let h = Vec3::new(forward.x + up.x, 0.0, forward.z + up.z).normalize_or(Vec3::Z);
+        let mut front = 0.0;
+        for (f, &part) in c.feet.iter().enumerate() {
+            let pose = s.body_poses[part];
+            let most = c.foot_soles[f]
+                .iter()
+                .map(|v| pose.transform_point(*v).dot(h))
+                .fold(f32::NEG_INFINITY, f32::max);
+            front += most / c.feet.len().max(1) as f32;
+        }
+        Ok((s.com.dot(h) - front, s.com_velocity.dot(h)))
+    }
+
+    /// The push back's shoulder flexion (degrees, see [`sagittal_shoulder`]): from all
+    /// fours' 104, 150 degrees more per metre that the COM, 0.3 s ahead, is further ahead of
+    /// the toes than 6 cm, within 95-140. Pushing at a fixed 130 or more the body went on
+    /// backwards over the toes and fell on its back (0.5-1 m/s when the hands came off).
+    fn push_back_shoulder(&self, ctx: &ControlContext) -> Result<f32, ControllerError> {
+        let (x, v) = self.com_ahead_of_toes(ctx)?;
+        Ok((PUSH_BACK_BASE_DEG + 150.0 * (x + PREDICT_S * v - 0.06)).clamp(95.0, 140.0))
+    }
+
+    /// The stance's ankle strategy by the ankle drives (degrees of plantarflexion added to
+    /// the neutral target): 100 per metre that the COM is ahead of the support polygon's
+    /// centre along the heading and 20 per m/s it moves that way, within 15: the toes press
+    /// down as the COM goes forward. Measured on seeds 81/82: 6 and 1 stand (without it 6
+    /// and 0; with the sign turned, 1 and 0).
+    fn stance_ankle(&self, ctx: &ControlContext) -> Result<f32, ControllerError> {
+        let s = ctx.state();
+        let Some(centre) = s.support.centre() else {
+            return Ok(0.0);
+        };
+        let (forward, up) = Self::pelvis_axes(ctx)?;
+        let h = Vec2::new(forward.x + up.x, forward.z + up.z).normalize_or(Vec2::Y);
+        let e = (Vec2::new(s.com.x, s.com.z) - centre).dot(h);
+        let v = Vec2::new(s.com_velocity.x, s.com_velocity.z).dot(h);
+        Ok((100.0 * e + 20.0 * v).clamp(-15.0, 15.0))
+    }
+
+    /// Standing still enough to hand over: balance would bid (its default parameters),
+    /// with the COM and the capture point 3 cm inside the support polygon, the COM slower
+    /// than 0.15 m/s, the stance's ramp done. A handover at balance's own 1 cm margin failed
+    /// within 0.6 s (the capture point left the polygon) in three of seven.
+    fn standing(&self, ctx: &ControlContext) -> bool {
+        let s = ctx.state();
+        s.time - self.phase_start >= spec(Phase::Stand).ramp_s
+            && s.com_to_support_edge > 0.03
+            && s.capture_point_to_support_edge > 0.03
+            && s.com_velocity.length() < 0.15
+            && self.balance.bid(ctx, &Goal::Stand) > 0.0
+    }
+
     /// The measured condition that ends `phase`.
     fn phase_done(&self, ctx: &ControlContext, phase: Phase, elapsed: f32) -> bool {
         let s = ctx.state();
@@ -715,10 +856,15 @@ impl GetUpController {
                     && s.com_velocity.length() < 0.25;
                 ramp && trunk_free && s.com_height > 0.3 && settled
             }
-            Phase::SitBack => ramp,
-            // The hands off the ground: on the shins alone.
-            Phase::KneelUp => ramp && self.only_touching(ctx, &["shin", "foot"]),
-            Phase::TallKneel => false,
+            Phase::TuckToes => ramp,
+            // The knees off the ground: on hands and toes.
+            Phase::Arch => ramp && self.only_touching(ctx, &["hand", "forearm"]),
+            // The COM, 0.3 s ahead, 1 cm behind the toes' edge.
+            Phase::PushBack => self
+                .com_ahead_of_toes(ctx)
+                .is_ok_and(|(x, v)| x + PREDICT_S * v < PUSH_BACK_STOP_M),
+            Phase::Rise => ramp,
+            Phase::Stand => false,
         }
     }
 
@@ -749,6 +895,8 @@ impl Controller for GetUpController {
     fn status(&self, ctx: &ControlContext) -> Status {
         if self.failed || ctx.state().time - self.start > self.params.max_time_s {
             Status::Failed
+        } else if self.phase == Some(Phase::Stand) && self.standing(ctx) {
+            Status::Succeeded
         } else {
             Status::Running
         }
@@ -798,6 +946,7 @@ impl Controller for GetUpController {
         self.heading = Vec2::new(up.x, up.z).try_normalize().unwrap_or(Vec2::Y);
         self.start = s.time;
         self.failed = false;
+        self.on_feet = false;
         let first = match lying {
             Lying::Prone => Phase::Flatten,
             Lying::Supine => Phase::SitUp,
@@ -805,7 +954,7 @@ impl Controller for GetUpController {
         self.enter(ctx, first)
     }
 
-    fn step(&mut self, ctx: &mut ControlContext, _dt: f32) -> Result<(), ControllerError> {
+    fn step(&mut self, ctx: &mut ControlContext, dt: f32) -> Result<(), ControllerError> {
         let Some(mut phase) = self.phase else {
             return Ok(());
         };
@@ -826,12 +975,32 @@ impl Controller for GetUpController {
             }
         } else if now - self.phase_start > spec(phase).timeout_s {
             self.failed = true;
+        } else if phase == Phase::Stand && !ctx.state().non_foot_contacts.is_empty() {
+            // Fallen out of the stance: give the body up rather than hold the pose lying.
+            self.failed = true;
         }
-        let sp = spec(phase);
+        let mut sp = spec(phase);
         let blend = smoothstep((now - self.phase_start) / sp.ramp_s.max(1e-3));
+        if phase == Phase::PushBack {
+            sp.pose.shoulder = sagittal_shoulder(self.push_back_shoulder(ctx)?);
+        }
+        if phase == Phase::Stand {
+            sp.pose.ankle[1] += self.stance_ankle(ctx)?;
+        }
+        // In the fast rise the ankles are balance's; its ankle strategy keeps the COM over
+        // the feet as the heels come down.
+        let feet_phase = phase == Phase::Rise;
+        if feet_phase && !self.on_feet {
+            self.balance.activate(ctx)?;
+            self.on_feet = true;
+        }
         self.torques.iter_mut().for_each(|t| *t = Vec3::ZERO);
         for j in 0..self.joints.len() {
             let d = self.joints[j];
+            if feet_phase && d.role == Role::Ankle {
+                // The ankles are balance's: a damping drive and its explicit torque.
+                continue;
+            }
             let pose = match sp.upper_side {
                 Some(upper) if d.right == self.right_up => upper,
                 _ => sp.pose,
@@ -878,6 +1047,9 @@ impl Controller for GetUpController {
                 ctx.add_joint_torque(j, t)?;
             }
         }
+        if feet_phase {
+            self.balance.step_on(ctx, dt, None, None, false)?;
+        }
         Ok(())
     }
 
@@ -886,6 +1058,8 @@ impl Controller for GetUpController {
             // Errors here mean the joint is gone; there is nothing left to remove then.
             let _ = ctx.reset_drives(j);
         }
+        self.balance.deactivate(ctx);
+        self.on_feet = false;
         self.joints.clear();
         self.torques.clear();
         self.phase = None;
