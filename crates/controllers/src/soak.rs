@@ -8,8 +8,9 @@
 //! Every few seconds (uniformly `push_every_s` to 5/3 of it) one character, chosen by a seeded
 //! sequence, is pushed at the pelvis for 0.2 s in a random direction with a random impulse;
 //! a character that has lain still on the ragdoll for a second is placed standing at its spawn
-//! point (its bind pose on the floor: the get-up controller reaches a tall kneel at best, not standing,
-//! so the soak does not use it; its default set leaves it out).
+//! point (its bind pose on the floor: the get-up controller stands in about half of the seeded
+//! forward falls and none within 4 s, so the soak does not rely on it; its default set leaves
+//! it out).
 
 use glam::Vec2;
 use serde::Serialize;
