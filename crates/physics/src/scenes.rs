@@ -555,6 +555,33 @@ pub fn capsule_humanoid_drop(height: f32) -> Scene {
     scene
 }
 
+/// `count` capsule humanoids lying on their sides in heaps of three (0.5 m apart in height),
+/// the heaps 4 m apart along x and every other one 0.3 m back, over the ground box; sleeping
+/// off. Thirty make a world past the parallel pair search's and preparation's thresholds
+/// (571 colliders, over 256 manifolds once they land), for the thread and allocation tests.
+pub fn ragdoll_heaps(count: usize, options: HumanoidOptions) -> Scene {
+    let mut scene = Scene::new(Settings {
+        sleeping: false,
+        ..Settings::default()
+    });
+    spawn_ground(&mut scene.world);
+    for k in 0..count {
+        let (heap, level) = (k / 3, k % 3);
+        let placement = Pose::new(
+            Vec3::new(
+                4.0 * heap as f32 + 0.2 * level as f32,
+                0.6 + 0.5 * level as f32,
+                0.3 * (heap % 2) as f32,
+            ),
+            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
+        );
+        let h = spawn_capsule_humanoid(&mut scene.world, &placement, options).expect("valid");
+        scene.bodies.extend(h.bodies);
+        scene.joints.extend(h.joints);
+    }
+    scene
+}
+
 /// A stack of `count` boxes of half-extent `half` m on the ground box, with a small gap.
 pub fn box_stack(count: usize, half: f32) -> Scene {
     let mut scene = Scene::new(Settings::default());

@@ -110,29 +110,16 @@ fn a_settled_heap_steps_without_allocating() {
 #[test]
 fn a_large_settled_world_steps_in_parallel_without_allocating() {
     let _turn = TURN.lock().unwrap_or_else(|e| e.into_inner());
-    let mut world = hecs::World::new();
-    scenes::spawn_ground(&mut world);
     let options = HumanoidOptions {
         can_sleep: false,
         ..HumanoidOptions::default()
     };
-    for k in 0..30 {
-        let (heap, level) = (k / 3, k % 3);
-        let at = Pose::new(
-            Vec3::new(
-                4.0 * heap as f32 + 0.2 * level as f32,
-                0.6 + 0.5 * level as f32,
-                0.0,
-            ),
-            Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
-        );
-        scenes::spawn_capsule_humanoid(&mut world, &at, options).unwrap();
-    }
-    let mut physics = PhysicsContext::new(Settings {
-        sleeping: false,
-        parallel: true,
-        ..Settings::default()
-    });
+    let scenes::Scene {
+        mut world,
+        context: mut physics,
+        ..
+    } = scenes::ragdoll_heaps(30, options);
+    physics.settings.parallel = true;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()

@@ -77,34 +77,18 @@ fn restore_into_a_changed_world_is_refused() {
 /// run's state hash at every step on pools of 1, 2 and 3 threads.
 #[test]
 fn a_large_world_does_not_depend_on_threads() {
-    use marionette_physics::glam::Quat;
     let run = |parallel: bool, threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         pool.install(|| {
-            let mut world = hecs::World::new();
-            scenes::spawn_ground(&mut world);
-            for k in 0..30 {
-                let (heap, level) = (k / 3, k % 3);
-                let at = Pose::new(
-                    Vec3::new(
-                        4.0 * heap as f32 + 0.2 * level as f32,
-                        0.6 + 0.5 * level as f32,
-                        0.3 * (heap % 2) as f32,
-                    ),
-                    Quat::from_rotation_z(std::f32::consts::FRAC_PI_2),
-                );
-                scenes::spawn_capsule_humanoid(&mut world, &at, HumanoidOptions::default())
-                    .unwrap();
-            }
-            let mut context =
-                marionette_physics::PhysicsContext::new(marionette_physics::Settings {
-                    sleeping: false,
-                    parallel,
-                    ..Default::default()
-                });
+            let scenes::Scene {
+                mut world,
+                mut context,
+                ..
+            } = scenes::ragdoll_heaps(30, HumanoidOptions::default());
+            context.settings.parallel = parallel;
             let mut hashes = Vec::new();
             let mut most_manifolds = 0;
             for _ in 0..120 {
