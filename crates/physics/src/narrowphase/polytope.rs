@@ -1097,11 +1097,7 @@ pub(crate) fn polytope_polytope(
     margin: f32,
     out: &mut ContactManifold,
 ) -> bool {
-    out.count = 0;
-    let (Some(pa), Some(pb)) = (Poly::from_shape(a), Poly::from_shape(b)) else {
-        return false;
-    };
-    collide_polys(&pa, pose_a, &pb, pose_b, margin, out)
+    polytope_polytope_apart(a, pose_a, b, pose_b, margin, out, &mut None)
 }
 
 /// [`polytope_polytope`], and when the pair is proven farther apart than `margin`, the axis
